@@ -1,0 +1,40 @@
+# The stack's one parameter file: grasp_launch (grasp_msgs_py.launcher) and
+# src/grasp_msgs_py/launch/grasp_stack.launch.py start the three nodes with
+#   --ros-args --params-file config/stack.yaml
+# Node defaults (and what each parameter does) are in src/<package>/config/<node>.yaml.
+# Overrides: grasp_launch --set sim_node:real_time_factor:=2.0 (or --free-running, --policy ...).
+
+sim_node:
+  ros__parameters:
+    object: cube
+    seed: 0
+    # Lockstep on commands: one control period per command answering the latest cloud, exactly
+    # the offline environment's step (reproducible, and as fast as the pipeline allows) ...
+    lockstep: true
+    lockstep_on_command: true
+    lockstep_wait_s: 1.0
+    # ... capped at 5x real time (0 = uncapped). With lockstep false the simulator runs freely
+    # at this factor and the nodes keep up as they can.
+    real_time_factor: 5.0
+    cloud_rate_hz: 25.0
+    joint_state_rate_hz: 100.0
+    command_timeout_s: 0.5
+    full_frame_clouds: false
+
+perception_node:
+  ros__parameters:
+    use_sim_time: true
+    noise_sigma: 0.0
+    noise_seed: 0
+
+policy_node:
+  ros__parameters:
+    use_sim_time: true
+    policy: learned              # grasp_launch --policy auto picks scripted when no model exists
+    model_dir: models/ppo_grasp
+    fallback_scripted: false
+    obs_timeout_s: 0.5
+    # The scripted baseline's closing distance: 1 cm grasps the cube; BaselineParams' 4 cm
+    # default closes on nothing (to be replaced by the baseline_search result).
+    scripted_threshold: 0.01
+    scripted_torque: 1.6

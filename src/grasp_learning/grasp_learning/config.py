@@ -1,0 +1,80 @@
+"""The environment's configuration: timesteps, action scale, reward scales by name, resets.
+
+As in MuJoCo Playground, one `default_config()` holds every number the environment uses; an
+experiment file (configs/*.json) overrides a subset by name (`EnvConfig.from_dict`).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+
+from grasp_msgs_py.actions import ActionScale
+
+# The paper's Eq. 1 weights [2, 1, 1, 2, 0.3] by term name (Eq. 2-6).
+PAPER_REWARD_SCALES = {
+    "reach": 2.0,  # r1 = exp(-sum_i |p_i^o - p_i^h|)
+    "align": 1.0,  # r2 = mean_i n_i . v_i
+    "enclose": 1.0,  # r3 = N_in / N_obj inside the key points' convex hull
+    "contact": 2.0,  # r4 = mean(tau / tau_max * exp(-(qdot / qdot_max)^2)), touching fingers
+    "object_speed": 0.3,  # r5 = exp(-|v_obj|) - 1
+}
+# Terms beyond the paper's: named, switchable, off (0) in the paper configuration.
+EXTRA_REWARD_SCALES = {
+    "secured_contact": 0.0,  # 1 while inner contacts on >= 2 parts incl. finger 3 or palm
+    "self_collision": 0.0,  # -1 on the step that ends an episode by self-collision
+}
+
+
+@dataclass
+class EnvConfig:
+    episode_seconds: float = 8.0  # the paper's 8 s of interaction
+    n_substeps: int = 20  # 500 Hz PD substeps per policy step: 25 Hz policy
+    action: ActionScale = field(default_factory=ActionScale)
+    action_cutoff_hz: float = 2.76  # low-pass of the actions (alpha 0.5 at 25 Hz)
+    reward_scales: dict[str, float] = field(
+        default_factory=lambda: {**PAPER_REWARD_SCALES, **EXTRA_REWARD_SCALES}
+    )
+    objects: tuple[str, ...] = ("cube", "005_tomato_soup_can", "006_mustard_bottle", "013_apple")
+    # Start kinds (probabilities; the rest are normal random starts): paper section III-F.
+    p_close_fingers: float = 0.15
+    p_shallow_grasp: float = 0.15
+    # Motion of normal starts (probabilities; the rest are static).
+    p_slide: float = 0.0
+    p_carried: float = 0.0
+    noise_sigma: float = 0.0  # Eq. 7 noise on the raw cloud (m); the paper trains noise-free
+    terminate_on_self_collision: bool = True
+    terminate_on_ground: bool = True  # the hand touching the ground ends the episode too
+    nthread: int = 2  # mujoco.batch threads
+
+    @property
+    def max_steps(self) -> int:
+        return int(round(self.episode_seconds / (0.002 * self.n_substeps)))
+
+    def to_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: dict) -> EnvConfig:
+        d = dict(d)
+        known = {f.name for f in dataclasses.fields(cls)}
+        unknown = set(d) - known
+        if unknown:
+            raise ValueError(f"unknown environment config keys: {sorted(unknown)}")
+        if "action" in d and isinstance(d["action"], dict):
+            d["action"] = ActionScale(**d["action"])
+        if "objects" in d:
+            d["objects"] = tuple(d["objects"])
+        if "reward_scales" in d:
+            scales = {**PAPER_REWARD_SCALES, **EXTRA_REWARD_SCALES}
+            bad = set(d["reward_scales"]) - set(scales)
+            if bad:
+                raise ValueError(f"unknown reward terms: {sorted(bad)}; known: {sorted(scales)}")
+            scales.update(d["reward_scales"])
+            d["reward_scales"] = scales
+        return cls(**d)
+
+
+def default_config() -> EnvConfig:
+    """The full-reward, key-initial-states configuration (the default experiment)."""
+    return EnvConfig()

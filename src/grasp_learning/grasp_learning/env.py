@@ -1,0 +1,254 @@
+"""The learning environment: E simulations stepped together, perceived and rewarded in batch.
+
+`GraspVecEnv` is the vectorised form (auto-reset, numpy batches, `mujoco.batch` on both cores);
+`GraspEnv` is the Gymnasium single-environment form (the same class with E = 1). Each
+environment draws its episodes from its own random stream seeded by (seed, env index), so a
+single env with `env_index=i` repeats exactly what environment i of a vector env does.
+
+One step: filter the action -> PD targets -> 20 substeps of MuJoCo -> ray-cast both cameras ->
+perception (Eq. 7 noise, colour segmentation, dense cloud, key points, d/V, 32 points) ->
+reward terms from those same products -> termination (self-collision, hand on the ground).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import gymnasium as gym
+import numpy as np
+
+from grasp_learning import reward
+from grasp_learning.config import EnvConfig, default_config
+from grasp_msgs_py import actions, hand, obs_layout
+from grasp_perception_node.noise import add_noise
+from grasp_perception_node.observation import Perception, PerceptionResult
+from grasp_perception_node.segmentation import rgb8
+from grasp_policy_node.action_filter import ActionFilter
+from grasp_sim_node import key_states
+from grasp_sim_node import objects as objmod
+from grasp_sim_node.object_spec import ObjectSpec
+from grasp_sim_node.placement import sample_placement
+from grasp_sim_node.sim import ContactState, GraspSim, SimConfig
+
+
+def secured_contacts(c: ContactState) -> np.ndarray:
+    """Inner contacts on >= 2 of {f1, f2, f3, palm}, one of them f3 or the palm (E,)."""
+    parts = c.inner_parts
+    opposing = parts[:, hand.GRASP_PARTS.index("f3")] | parts[:, hand.GRASP_PARTS.index("palm")]
+    return (parts.sum(1) >= 2) & opposing
+
+
+@dataclass
+class EpisodeStart:
+    """How an episode began (for logs, the trial runner and tests)."""
+
+    obj: int
+    kind: str  # "normal", "close_fingers", "shallow_grasp"
+    motion: str  # "static", "slide", "carried"
+
+
+class GraspVecEnv:
+    """E grasping environments with auto-reset (SB3-style `step` returning batched arrays)."""
+
+    def __init__(
+        self,
+        n_envs: int = 8,
+        config: EnvConfig | None = None,
+        seed: int = 0,
+        objects: list[ObjectSpec] | None = None,
+        env_index_offset: int = 0,
+    ):
+        self.cfg = config or default_config()
+        self.n_envs = n_envs
+        self.specs = (
+            objects if objects is not None else [objmod.load_object(n) for n in self.cfg.objects]
+        )
+        self.sim = GraspSim(
+            self.specs, n_envs, SimConfig(n_substeps=self.cfg.n_substeps, nthread=self.cfg.nthread)
+        )
+        self.obj_rgb = np.array([rgb8(s.rgba) for s in self.specs])
+        self.perception = Perception(n_envs, self.obj_rgb[np.zeros(n_envs, int)])
+        self.filter = ActionFilter(n_envs, self.cfg.action_cutoff_hz)
+        self.seed(seed, env_index_offset)
+        self.observation_space = gym.spaces.Box(-np.inf, np.inf, (obs_layout.SIZE,), np.float32)
+        self.action_space = gym.spaces.Box(-1.0, 1.0, (actions.ACTION_SIZE,), np.float32)
+        self.steps = np.zeros(n_envs, np.int64)
+        self.returns = np.zeros(n_envs)
+        self.starts: list[EpisodeStart] = [EpisodeStart(0, "normal", "static")] * n_envs
+        self.last: PerceptionResult | None = None
+        self.obs = np.zeros((n_envs, obs_layout.SIZE), np.float32)
+        # A fixed start may be requested for the next reset of an env (trial runner, tests).
+        self._forced: dict[int, dict] = {}
+
+    # ------------------------------------------------------------------ seeding / resets
+    def seed(self, seed: int, env_index_offset: int = 0) -> None:
+        self.rngs = [
+            np.random.default_rng([int(seed), env_index_offset + i]) for i in range(self.n_envs)
+        ]
+
+    def force_start(self, env: int, **start) -> None:
+        """Fix the next reset of `env`: obj, kind, motion, placement, noise_seed (see `_draw`)."""
+        self._forced[env] = start
+
+    def _draw(self, env: int) -> tuple[EpisodeStart, dict]:
+        rng = self.rngs[env]
+        forced = self._forced.pop(env, {})
+        cfg = self.cfg
+        obj = forced.get("obj", int(rng.integers(len(self.specs))))
+        u = rng.uniform()
+        kind = "close_fingers" if u < cfg.p_close_fingers else (
+            "shallow_grasp" if u < cfg.p_close_fingers + cfg.p_shallow_grasp else "normal")  # fmt: skip
+        kind = forced.get("kind", kind)
+        u = rng.uniform()
+        motion = "slide" if u < cfg.p_slide else ("carried" if u < cfg.p_slide + cfg.p_carried
+                                                  else "static")  # fmt: skip
+        motion = forced.get("motion", motion)
+        spec = self.specs[obj]
+        args: dict = {}
+        if kind == "normal":
+            p = forced.get("placement") or sample_placement(rng, spec, motion)
+            args.update(obj_xy=p.xy, obj_yaw=p.yaw, obj_vel=p.velocity, carried_vel=p.carried)
+        else:
+            ks = key_states.KEY_STARTS[kind](rng, spec)
+            args["key"] = ks
+        return EpisodeStart(obj, kind, motion), args
+
+    def reset_envs(self, env_ids: np.ndarray) -> np.ndarray:
+        """Start new episodes in env_ids; returns their first observations (k, SIZE)."""
+        ids = np.asarray(env_ids, np.int64)
+        for e in ids:
+            start, a = self._draw(int(e))
+            self.starts[e] = start
+            self.filter.reset([e])
+            ks = a.get("key")
+            if ks is not None:
+                key_states.reset_to(self.sim, int(e), start.obj, ks)
+                if ks.close_steps:  # the policy takes over from the closing command
+                    self.filter.lowpass.state[e] = actions.to_normalised(
+                        np.zeros(3), ks.close_targets, self.cfg.action
+                    )
+                continue
+            self.sim.reset(
+                [e], [start.obj], a["obj_xy"][None], obj_yaw=[a["obj_yaw"]],
+                obj_vel=None if a.get("obj_vel") is None else a["obj_vel"][None],
+                carried_vel=None if a.get("carried_vel") is None else a["carried_vel"][None],
+            )  # fmt: skip
+        self.perception.set_object_color(self.obj_rgb[[self.starts[e].obj for e in ids]], ids)
+        q = self.sim.finger_q()[ids]
+        tau = self.sim.finger_tau()[ids] / hand.TAU_MAX
+        self.perception.reset(ids, q, tau)
+        self.steps[ids] = 0
+        self.returns[ids] = 0.0
+        res = self._perceive(ids)
+        self.obs[ids] = res.obs
+        return self.obs[ids].copy()
+
+    def reset(self) -> np.ndarray:
+        return self.reset_envs(np.arange(self.n_envs))
+
+    # ------------------------------------------------------------------ stepping
+    def _perceive(self, ids: np.ndarray) -> PerceptionResult:
+        sim = self.sim
+        clouds = sim.cast(env_ids=ids)
+        xyz = clouds.xyz
+        if self.cfg.noise_sigma > 0:
+            xyz = np.stack([add_noise(xyz[r], self.cfg.noise_sigma, self.rngs[e])
+                            for r, e in enumerate(ids)])  # fmt: skip
+        tau = sim.finger_tau()[ids] / hand.TAU_MAX
+        res = self.perception.process(
+            xyz, clouds.rgb, clouds.mask, sim.finger_q()[ids], sim.wrist_q()[ids], tau,
+            env_ids=ids,
+        )  # fmt: skip
+        return res
+
+    def advance(self, action: np.ndarray):
+        """One policy step of every env without auto-reset.
+
+        Returns obs (E, SIZE) float32, reward (E,), terminated (E,), truncated (E,), the reward
+        terms by name and the contacts.
+        """
+        a = self.filter(np.asarray(action, dtype=float).reshape(self.n_envs, -1))
+        v, f = actions.to_physical(a, self.cfg.action)
+        sim = self.sim
+        sim.set_command(v, f)
+        sim.step()
+        self.steps += 1
+        res = self._perceive(np.arange(self.n_envs))
+        c = sim.contacts()
+        secured = secured_contacts(c)
+        terms = reward.reward_terms(
+            reward.RewardInputs(
+                d=res.d, v=res.v, normals=res.normals, keypoints=res.keypoints,
+                dense=res.dense, dense_mask=res.dense_mask, tau=sim.finger_tau(),
+                motor_qdot=sim.motor_qdot(), finger_contact=c.fingers,
+                object_vel=sim.object_vel()[:, :3], secured_contacts=secured,
+                self_collision=c.self_collision,
+            )
+        )  # fmt: skip
+        rew = reward.total_reward(terms, self.cfg.reward_scales)
+        self.returns += rew
+        terminated = np.zeros(self.n_envs, bool)
+        if self.cfg.terminate_on_self_collision:
+            terminated |= c.self_collision
+        if self.cfg.terminate_on_ground:
+            terminated |= c.ground
+        truncated = (self.steps >= self.cfg.max_steps) & ~terminated
+        self.last, self.last_contacts = res, c
+        self.obs = res.obs.astype(np.float32)
+        return self.obs.copy(), rew, terminated, truncated, terms, c
+
+    def step(self, action: np.ndarray):
+        """Returns obs (E, SIZE) float32, reward (E,), terminated (E,), truncated (E,), infos.
+
+        Finished envs are reset at once; their last observation is in
+        infos[e]["terminal_observation"] and their episode summary in infos[e]["episode"].
+        """
+        obs, rew, terminated, truncated, terms, c = self.advance(action)
+        secured = secured_contacts(c)
+        infos: list[dict] = []
+        for e in range(self.n_envs):
+            info = {f"r/{k}": float(v[e]) for k, v in terms.items()}
+            info["secured_contacts"] = bool(secured[e])
+            infos.append(info)
+        done = np.flatnonzero(terminated | truncated)
+        for e in done:
+            infos[e]["terminal_observation"] = obs[e].copy()
+            infos[e]["episode"] = {
+                "r": float(self.returns[e]), "l": int(self.steps[e]),
+                "kind": self.starts[e].kind, "self_collision": bool(c.self_collision[e]),
+            }  # fmt: skip
+            infos[e]["TimeLimit.truncated"] = bool(truncated[e])
+        if len(done):
+            obs[done] = self.reset_envs(done)
+        return obs, rew, terminated, truncated, infos
+
+
+class GraspEnv(gym.Env):
+    """Gymnasium single environment (the vector env with E = 1 and no auto-reset)."""
+
+    metadata = {"render_modes": []}
+
+    def __init__(self, config: EnvConfig | None = None, objects: list[ObjectSpec] | None = None,
+                 env_index: int = 0, seed: int = 0):  # fmt: skip
+        self.vec = GraspVecEnv(1, config, seed, objects, env_index_offset=env_index)
+        self.env_index = env_index
+        self.observation_space = self.vec.observation_space
+        self.action_space = self.vec.action_space
+
+    @property
+    def sim(self) -> GraspSim:
+        return self.vec.sim
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        if seed is not None:
+            self.vec.seed(seed, self.env_index)
+        if options:
+            self.vec.force_start(0, **options)
+        obs = self.vec.reset_envs(np.array([0]))[0]
+        return obs, {"start": self.vec.starts[0].__dict__}
+
+    def step(self, action):
+        obs, rew, terminated, truncated, terms, _ = self.vec.advance(action)
+        info = {f"r/{k}": float(x[0]) for k, x in terms.items()}
+        return obs[0], float(rew[0]), bool(terminated[0]), bool(truncated[0]), info

@@ -1,0 +1,49 @@
+"""Turn a stable-baselines3 PPO model + VecNormalize statistics into the shipped policy format.
+
+`policy.safetensors` holds `actor.*` (the Gaussian policy's mean network: the two hidden layers
+and the action layer, as in `grasp_policy_node.policy.build_actor`) and `obs_rms.mean/var`;
+`policy.json` is the model card. Inference (`LearnedPolicy`) needs neither SB3 nor pickle.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import torch
+from grasp_msgs_py import obs_layout
+from grasp_policy_node.policy import CARD, WEIGHTS, LearnedPolicy
+from safetensors.torch import save_file
+
+
+def actor_tensors(model, obs_mean: np.ndarray, obs_var: np.ndarray) -> dict[str, torch.Tensor]:
+    pol = model.policy
+    out: dict[str, torch.Tensor] = {}
+    linear = [m for m in pol.mlp_extractor.policy_net if isinstance(m, torch.nn.Linear)]
+    for i, layer in enumerate(linear + [pol.action_net]):
+        out[f"actor.{2 * i}.weight"] = layer.weight.detach().cpu().float().contiguous()
+        out[f"actor.{2 * i}.bias"] = layer.bias.detach().cpu().float().contiguous()
+    out["obs_rms.mean"] = torch.as_tensor(np.asarray(obs_mean, dtype=np.float64))
+    out["obs_rms.var"] = torch.as_tensor(np.asarray(obs_var, dtype=np.float64))
+    return out
+
+
+def git_commit() -> str:
+    try:
+        return subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True,
+                              check=True, cwd=Path(__file__).parent).stdout.strip()  # fmt: skip
+    except (OSError, subprocess.CalledProcessError):
+        return "unknown"
+
+
+def export_policy(model, obs_mean, obs_var, out_dir: str | Path, card: dict) -> Path:
+    """Write policy.safetensors + policy.json to out_dir (created); returns the directory."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    save_file(actor_tensors(model, obs_mean, obs_var), str(out / WEIGHTS))
+    full = {"obs_layout_version": obs_layout.VERSION, "obs_layout": obs_layout.describe(), **card}
+    (out / CARD).write_text(json.dumps(full, indent=2, sort_keys=True, default=float) + "\n")
+    LearnedPolicy(out)  # fails here, not at deployment, if anything does not load
+    return out

@@ -1,0 +1,98 @@
+"""The paper's reward (Eq. 1-6) from the same dense cloud, key points, d and V as the state.
+
+Every term is returned by name; `total` weighs them by `reward_scales` (a scale of 0 switches a
+term off, as the ablation needs). Choices where the paper is silent, written down:
+- r4 averages over the three flexion motors and counts a finger only while it touches the
+  object ("during the physical contact and grasp of the object"); otherwise closing on air
+  earns it. Only closing torque counts (tau clipped at 0). The spread motor does not grasp and
+  is left out. qdot is the motor joint velocity.
+- r3 uses the convex hull of the 16 key points ('QJ' joggles coplanar sets, e.g. an open hand)
+  and counts the dense (segmented) object points inside it; 0 when no object point is seen.
+- r5 uses the object's linear velocity (m/s) in the world.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.spatial import ConvexHull, QhullError
+
+from grasp_msgs_py import hand
+
+TERMS = (
+    "reach",
+    "align",
+    "enclose",
+    "contact",
+    "object_speed",
+    "secured_contact",
+    "self_collision",
+)
+
+
+@dataclass
+class RewardInputs:
+    d: np.ndarray  # (E, 16) key point -> nearest dense object point
+    v: np.ndarray  # (E, 16, 3) unit vectors key point -> nearest point (world)
+    normals: np.ndarray  # (E, 16, 3) key point normals (world)
+    keypoints: np.ndarray  # (E, 16, 3) world
+    dense: np.ndarray  # (E, K, 3) dense object cloud (world)
+    dense_mask: np.ndarray  # (E, K)
+    tau: np.ndarray  # (E, 4) finger motor torques (N m), spread first
+    motor_qdot: np.ndarray  # (E, 4) rad/s
+    finger_contact: np.ndarray  # (E, 3) bool, each finger touches the object
+    object_vel: np.ndarray  # (E, 3) m/s
+    secured_contacts: np.ndarray  # (E,) bool, the secured-grasp contact condition
+    self_collision: np.ndarray  # (E,) bool
+
+
+def enclosed_fraction(keypoints: np.ndarray, dense: np.ndarray, mask: np.ndarray) -> np.ndarray:
+    """r3: fraction of each env's object points inside the convex hull of its key points."""
+    out = np.zeros(len(keypoints))
+    for e in range(len(keypoints)):
+        n = int(mask[e].sum())
+        if n == 0:
+            continue
+        try:
+            hull = ConvexHull(keypoints[e], qhull_options="QJ")
+        except QhullError:
+            continue
+        pts = dense[e][mask[e]]
+        eq = hull.equations  # outward normals: inside iff n . p + c <= 0 for every facet
+        inside = (pts @ eq[:, :3].T + eq[:, 3] <= 1e-9).all(1)
+        out[e] = inside.mean()
+    return out
+
+
+def reward_terms(x: RewardInputs) -> dict[str, np.ndarray]:
+    """Each term (E,) unweighted."""
+    seen = x.dense_mask.any(1)
+    reach = np.exp(-x.d.sum(1))
+    align = np.einsum("eki,eki->ek", x.normals, x.v).mean(1)
+    enclose = enclosed_fraction(x.keypoints, x.dense, x.dense_mask)
+    flex = slice(1, 4)
+    closing = np.clip(x.tau[:, flex], 0.0, None)  # an opening (negative) torque grasps nothing
+    per_finger = (closing / hand.TAU_MAX[flex]) * np.exp(
+        -((x.motor_qdot[:, flex] / hand.QDOT_MAX[flex]) ** 2)
+    )
+    contact = (per_finger * x.finger_contact).mean(1)
+    speed = np.exp(-np.linalg.norm(x.object_vel, axis=1)) - 1.0
+    return {
+        "reach": np.where(seen, reach, 0.0),
+        "align": np.where(seen, align, 0.0),
+        "enclose": enclose,
+        "contact": contact,
+        "object_speed": speed,
+        "secured_contact": x.secured_contacts.astype(float),
+        "self_collision": -x.self_collision.astype(float),
+    }
+
+
+def total_reward(terms: dict[str, np.ndarray], scales: dict[str, float]) -> np.ndarray:
+    """Eq. 1: sum_i w_i r_i over the terms with non-zero scale."""
+    out = np.zeros_like(next(iter(terms.values())))
+    for name, w in scales.items():
+        if w:
+            out = out + w * terms[name]
+    return out

@@ -1,0 +1,359 @@
+"""PPO training of the unified reach-grasp-recover policy (paper section III-A), on 2 cores.
+
+Readable top to bottom in the spirit of CleanRL's ppo_continuous_action.py: every
+hyperparameter is a field of `TrainConfig` with a one-line docstring; an experiment file
+(configs/*.json) overrides them by name. stable-baselines3's PPO runs the algorithm on the
+project's own vector environment (all envs in one process, physics and rays on both cores).
+
+    grasp_train --config configs/ppo_full.json --run runs/ppo_full            # start
+    grasp_train --config configs/ppo_full.json --run runs/ppo_full --resume   # go on
+    grasp_train ... --export models/ppo_grasp                                 # ship the best
+
+Logs: runs/<name>/progress.csv and TensorBoard (every reward term separately, Fig. 8), the
+periodic evaluation (lift success on the training objects only, never the unseen set) in
+eval.csv, a checkpoint every few minutes (checkpoint.pt, loaded with weights_only=True) and the
+best policy so far (by training-object lift success) in best/. Ctrl-C saves and exits cleanly.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import dataclasses
+import json
+import os
+import shutil
+import signal
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from grasp_learning.config import EnvConfig, default_config
+
+
+@dataclass
+class TrainConfig:
+    seed: int = 1
+    """seed of the environments' random streams and of torch"""
+    total_timesteps: int = 3_000_000
+    """environment steps (policy steps of one env) to train for"""
+    n_envs: int = 16
+    """environments stepped together (mujoco.batch on both cores)"""
+    n_steps: int = 128
+    """steps per env per rollout (rollout = n_envs * n_steps transitions)"""
+    batch_size: int = 512
+    """minibatch size of the PPO update"""
+    n_epochs: int = 5
+    """passes over each rollout"""
+    learning_rate: float = 3e-4
+    """Adam learning rate"""
+    gamma: float = 0.99
+    """discount factor (horizon ~100 steps = 4 s)"""
+    gae_lambda: float = 0.95
+    """GAE lambda"""
+    clip_range: float = 0.2
+    """PPO surrogate clipping"""
+    ent_coef: float = 0.0
+    """entropy bonus"""
+    vf_coef: float = 0.5
+    """value loss weight"""
+    max_grad_norm: float = 0.5
+    """gradient clipping"""
+    hidden: list[int] = field(default_factory=lambda: [256, 256])
+    """two hidden layers for the actor and for the critic, as in the paper"""
+    activation: str = "tanh"
+    """hidden activation"""
+    log_std_init: float = -0.5
+    """initial log standard deviation of the Gaussian policy"""
+    clip_obs: float = 10.0
+    """observation normalisation clip"""
+    normalize_reward: bool = True
+    """VecNormalize reward scaling (statistics saved with checkpoints)"""
+    checkpoint_minutes: float = 4.0
+    """wall minutes between checkpoints"""
+    eval_every: int = 100_000
+    """env steps between evaluations through the trial runner"""
+    eval_trials: int = 5
+    """static trials per training object at each evaluation"""
+    torch_threads: int = 2
+    """threads of the PPO update"""
+    env: EnvConfig = field(default_factory=default_config)
+    """the environment (reward scales, key initial states, ...)"""
+
+    @classmethod
+    def from_file(cls, path: str | Path | None) -> TrainConfig:
+        if path is None:
+            return cls()
+        p = Path(path)
+        try:
+            d = json.loads(p.read_text())
+        except FileNotFoundError as e:
+            raise SystemExit(f"config file not found: {p}") from e
+        except json.JSONDecodeError as e:
+            raise SystemExit(f"{p}: not valid JSON ({e})") from e
+        known = {f.name for f in dataclasses.fields(cls)}
+        bad = set(d) - known - {"comment"}
+        if bad:
+            raise SystemExit(f"{p}: unknown keys {sorted(bad)}")
+        d.pop("comment", None)
+        try:
+            env = EnvConfig.from_dict(d.pop("env", {}))
+        except (TypeError, ValueError) as e:
+            raise SystemExit(f"{p}: bad env section ({e})") from e
+        return cls(**d, env=env)
+
+    def to_dict(self) -> dict:
+        d = dataclasses.asdict(self)
+        d["env"] = self.env.to_dict()
+        return d
+
+
+def make_model(cfg: TrainConfig, venv):
+    from stable_baselines3 import PPO
+
+    return PPO(
+        "MlpPolicy", venv, learning_rate=cfg.learning_rate, n_steps=cfg.n_steps,
+        batch_size=cfg.batch_size, n_epochs=cfg.n_epochs, gamma=cfg.gamma,
+        gae_lambda=cfg.gae_lambda, clip_range=cfg.clip_range, ent_coef=cfg.ent_coef,
+        vf_coef=cfg.vf_coef, max_grad_norm=cfg.max_grad_norm, seed=cfg.seed, device="cpu",
+        policy_kwargs={
+            "net_arch": {"pi": list(cfg.hidden), "vf": list(cfg.hidden)},
+            "activation_fn": {"tanh": torch.nn.Tanh, "relu": torch.nn.ReLU}[cfg.activation],
+            "log_std_init": cfg.log_std_init,
+        },
+        verbose=0,
+    )  # fmt: skip
+
+
+def make_venv(cfg: TrainConfig):
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    from grasp_learning.env import GraspVecEnv
+    from grasp_learning.sb3_vec import SB3VecEnv
+
+    env = GraspVecEnv(cfg.n_envs, cfg.env, seed=cfg.seed)
+    return VecNormalize(SB3VecEnv(env), norm_obs=True, norm_reward=cfg.normalize_reward,
+                        clip_obs=cfg.clip_obs, gamma=cfg.gamma)  # fmt: skip
+
+
+# ----------------------------------------------------------------------------- checkpoints
+def save_checkpoint(path: Path, model, venv, state: dict) -> None:
+    """Tensors and plain numbers only, so that loading needs no pickle (weights_only=True)."""
+    ckpt = {
+        "policy": model.policy.state_dict(),
+        "optimizer": model.policy.optimizer.state_dict(),
+        "obs_rms": {k: torch.as_tensor(np.asarray(getattr(venv.obs_rms, k), dtype=np.float64))
+                    for k in ("mean", "var", "count")},  # fmt: skip
+        "ret_rms": {k: torch.as_tensor(np.asarray(getattr(venv.ret_rms, k), dtype=np.float64))
+                    for k in ("mean", "var", "count")},  # fmt: skip
+        "num_timesteps": int(model.num_timesteps),
+        "state": json.dumps(state),
+    }
+    tmp = path.with_suffix(".tmp")
+    torch.save(ckpt, tmp)
+    os.replace(tmp, path)
+
+
+def load_checkpoint(path: Path, model, venv) -> dict:
+    try:
+        ckpt = torch.load(path, map_location="cpu", weights_only=True)
+    except (OSError, RuntimeError, EOFError) as e:
+        raise SystemExit(f"{path}: cannot read checkpoint ({e})") from e
+    model.policy.load_state_dict(ckpt["policy"])
+    model.policy.optimizer.load_state_dict(ckpt["optimizer"])
+    for name in ("obs_rms", "ret_rms"):
+        rms = getattr(venv, name)
+        for k, v in ckpt[name].items():
+            val = v.numpy()
+            setattr(rms, k, float(val) if k == "count" else val)
+    model.num_timesteps = int(ckpt["num_timesteps"])
+    return json.loads(ckpt["state"])
+
+
+# ----------------------------------------------------------------------------- evaluation
+def evaluate(model, venv, cfg: TrainConfig, out_dir: Path, card: dict) -> dict:
+    """Lift success of the current policy on the training objects (static, noise-free)."""
+    from grasp_sim_node import objects as objmod
+
+    from grasp_learning import trial
+    from grasp_learning.export import export_policy
+    from grasp_policy_node.policy import LearnedPolicy
+
+    export_policy(model, venv.obs_rms.mean, venv.obs_rms.var, out_dir, card)
+    policy = LearnedPolicy(out_dir)
+    per_obj = {}
+    for name in cfg.env.objects:
+        res = trial.run_trials(policy, objmod.load_object(name), "static",
+                               range(cfg.eval_trials), config=cfg.env)  # fmt: skip
+        per_obj[name] = float(np.mean([r.success for r in res]))
+    return {"lift_success": float(np.mean(list(per_obj.values()))), "per_object": per_obj}
+
+
+# ----------------------------------------------------------------------------- the loop
+def train(cfg: TrainConfig, run_dir: Path, resume: bool = False) -> dict:
+    from stable_baselines3.common.callbacks import BaseCallback
+    from torch.utils.tensorboard import SummaryWriter
+    from tqdm import tqdm
+
+    from grasp_learning.export import git_commit
+    from grasp_learning.reward import TERMS
+
+    torch.set_num_threads(cfg.torch_threads)
+    run_dir.mkdir(parents=True, exist_ok=True)
+    (run_dir / "config.json").write_text(json.dumps(cfg.to_dict(), indent=2) + "\n")
+    venv = make_venv(cfg)
+    model = make_model(cfg, venv)
+    state = {"wall_s": 0.0, "best_lift": -1.0, "last_eval": 0, "first_90_s": None,
+             "first_90_steps": None, "evals": []}  # fmt: skip
+    ckpt_path = run_dir / "checkpoint.pt"
+    if resume:
+        if not ckpt_path.exists():
+            raise SystemExit(f"--resume: no checkpoint at {ckpt_path}")
+        state = load_checkpoint(ckpt_path, model, venv)
+        print(f"resumed at {model.num_timesteps} steps ({state['wall_s'] / 60:.1f} min)")
+    writer = SummaryWriter(str(run_dir / "tb"))
+    csv_path = run_dir / "progress.csv"
+    columns = ["steps", "wall_s", "fps", "ep_return", "ep_length", "ep_self_collision"] + [
+        f"r/{t}" for t in TERMS] + ["policy_loss", "value_loss", "approx_kl", "std"]  # fmt: skip
+    new_csv = not (resume and csv_path.exists())
+    csv_file = open(csv_path, "a" if not new_csv else "w", newline="")
+    csv_out = csv.writer(csv_file)
+    if new_csv:
+        csv_out.writerow(columns)
+    card_base = {"config": cfg.to_dict(), "algorithm": "PPO (stable-baselines3)",
+                 "actor": {"hidden": list(cfg.hidden), "activation": cfg.activation},
+                 "normalize": {"clip_obs": cfg.clip_obs, "epsilon": 1e-8}}  # fmt: skip
+
+    class Monitor(BaseCallback):
+        def _on_training_start(self) -> None:
+            self.t0 = time.time() - state["wall_s"]
+            self.t_ckpt = time.time()
+            self.terms = {t: [] for t in TERMS}
+            self.eps: list[dict] = []
+            self.bar = tqdm(total=cfg.total_timesteps, initial=self.model.num_timesteps,
+                            unit="step", dynamic_ncols=True, smoothing=0.05)  # fmt: skip
+            self.steps0, self.tfps = self.model.num_timesteps, time.time()
+
+        def _on_step(self) -> bool:
+            for info in self.locals["infos"]:
+                for t in TERMS:
+                    self.terms[t].append(info[f"r/{t}"])
+                if "episode" in info:
+                    self.eps.append(info["episode"])
+            self.bar.update(cfg.n_envs)
+            return not stop["now"]
+
+        def _on_rollout_end(self) -> None:
+            n = self.model.num_timesteps
+            state["wall_s"] = time.time() - self.t0
+            fps = (n - self.steps0) / max(time.time() - self.tfps, 1e-9)
+            self.steps0, self.tfps = n, time.time()
+            eps = self.eps[-200:]
+            logs = self.model.logger.name_to_value
+            row = {
+                "steps": n, "wall_s": round(state["wall_s"], 1), "fps": round(fps, 1),
+                "ep_return": np.mean([e["r"] for e in eps]) if eps else float("nan"),
+                "ep_length": np.mean([e["l"] for e in eps]) if eps else float("nan"),
+                "ep_self_collision": np.mean([e["self_collision"] for e in eps]) if eps
+                else float("nan"),
+                **{f"r/{t}": float(np.mean(v)) if v else 0.0 for t, v in self.terms.items()},
+                "policy_loss": logs.get("train/policy_gradient_loss", float("nan")),
+                "value_loss": logs.get("train/value_loss", float("nan")),
+                "approx_kl": logs.get("train/approx_kl", float("nan")),
+                "std": float(torch.exp(self.model.policy.log_std.detach()).mean()),
+            }  # fmt: skip
+            csv_out.writerow([row[c] for c in columns])
+            csv_file.flush()
+            for k, v in row.items():
+                if k != "steps":
+                    writer.add_scalar(k, v, n)
+            self.terms = {t: [] for t in TERMS}
+            self.eps = self.eps[-200:]
+            best = state["best_lift"]
+            self.bar.set_postfix(fps=f"{fps:.0f}", ret=f"{row['ep_return']:.1f}",
+                                 lift="n/a" if best < 0 else f"{best:.2f}")  # fmt: skip
+            if n - state["last_eval"] >= cfg.eval_every:
+                state["last_eval"] = n
+                card = {**card_base, "total_steps": n, "wall_s": state["wall_s"],
+                        "git_commit": git_commit()}  # fmt: skip
+                ev = evaluate(self.model, self.training_env, cfg, run_dir / "last", card)
+                ev.update(steps=n, wall_s=state["wall_s"])
+                state["evals"].append(ev)
+                writer.add_scalar("eval/lift_success", ev["lift_success"], n)
+                with open(run_dir / "eval.csv", "a") as f:
+                    f.write(f"{n},{state['wall_s']:.1f},{ev['lift_success']:.3f},"
+                            f"{json.dumps(ev['per_object'])}\n")  # fmt: skip
+                if ev["lift_success"] >= 0.9 and state["first_90_s"] is None:
+                    state["first_90_s"], state["first_90_steps"] = state["wall_s"], n
+                if ev["lift_success"] > state["best_lift"]:
+                    state["best_lift"] = ev["lift_success"]
+                    if (run_dir / "best").exists():
+                        shutil.rmtree(run_dir / "best")
+                    shutil.copytree(run_dir / "last", run_dir / "best")
+                    card_path = run_dir / "best" / "policy.json"
+                    best = json.loads(card_path.read_text())
+                    best["training_eval"] = ev
+                    card_path.write_text(json.dumps(best, indent=2) + "\n")
+                tqdm.write(f"eval @ {n}: lift {ev['lift_success']:.2f} {ev['per_object']}")
+            if time.time() - self.t_ckpt > 60 * cfg.checkpoint_minutes:
+                save_checkpoint(ckpt_path, self.model, self.training_env, state)
+                self.t_ckpt = time.time()
+
+        def _on_training_end(self) -> None:
+            self.bar.close()
+
+    stop = {"now": False}
+
+    def on_signal(signum, frame):  # Ctrl-C / SIGTERM: finish the step, save, exit cleanly
+        stop["now"] = True
+
+    old = signal.signal(signal.SIGINT, on_signal), signal.signal(signal.SIGTERM, on_signal)
+    try:
+        remaining = cfg.total_timesteps - model.num_timesteps
+        if remaining > 0:
+            model.learn(remaining, callback=Monitor(), reset_num_timesteps=not resume,
+                        progress_bar=False)  # fmt: skip
+    finally:
+        signal.signal(signal.SIGINT, old[0])
+        signal.signal(signal.SIGTERM, old[1])
+        save_checkpoint(ckpt_path, model, venv, state)
+        csv_file.close()
+        writer.close()
+    print(f"{'stopped' if stop['now'] else 'done'} at {model.num_timesteps} steps, "
+          f"{state['wall_s'] / 60:.1f} min; checkpoint {ckpt_path}")  # fmt: skip
+    return {"model": model, "venv": venv, "state": state}
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="grasp_train", description=__doc__.split("\n")[0])
+    ap.add_argument("--config", help="experiment JSON (configs/*.json); default: built-in")
+    ap.add_argument("--run", default="runs/ppo_full", help="run directory (logs, checkpoints)")
+    ap.add_argument("--resume", action="store_true", help="continue from <run>/checkpoint.pt")
+    ap.add_argument("--total-timesteps", type=int, help="override total_timesteps")
+    ap.add_argument("--export", help="after training, copy <run>/best to this model directory")
+    args = ap.parse_args(argv)
+    cfg = TrainConfig.from_file(args.config)
+    if args.total_timesteps is not None:
+        if args.total_timesteps <= 0:
+            ap.error("--total-timesteps must be positive")
+        cfg.total_timesteps = args.total_timesteps
+    out = train(cfg, Path(args.run), resume=args.resume)
+    if args.export:
+        src = Path(args.run) / "best"
+        if not src.exists():
+            print(f"no evaluated policy in {src} to export", file=sys.stderr)
+            return 1
+        dst = Path(args.export)
+        if dst.exists():
+            shutil.rmtree(dst)
+        shutil.copytree(src, dst)
+        print(f"exported {src} -> {dst}")
+    return 0 if out else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,202 @@
+"""The trial runner: one definition used by training's evaluation, the node tests and `grasp_eval`.
+
+A trial = reset (object, start, seed, task) + up to 8 s of policy control + the lift or shake
+test. Seeds are a fixed function of (object, task, trial index). Trials of one object run
+batched (one simulation each, independent random streams), so results do not depend on how
+many run together.
+
+Definitions:
+- secured grasp: inner-surface contacts with the object on >= 2 of {f1, f2, f3, palm}, one of
+  them f3 or the palm, and the object's speed relative to the palm below 1 cm/s, both held for
+  0.3 s; its time is the end of that 0.3 s window;
+- recovery time: from the failure event (the push of the reactive task, or the start of a
+  key-initial-state trial) to the first secured grasp after it, in trials whose lift succeeds;
+- collision while reopening: any outer-surface (finger back, knuckle, palm back) hand-object
+  contact during the interaction.
+A self-collision or hand-ground contact ends a trial's interaction early (as in training):
+that simulation then holds its last command until the batch's lift starts.
+"""
+
+from __future__ import annotations
+
+import zlib
+from dataclasses import asdict, dataclass
+from typing import Protocol
+
+import numpy as np
+from grasp_msgs_py import hand
+from grasp_sim_node import lift
+from grasp_sim_node.object_spec import ObjectSpec
+
+from grasp_learning.config import EnvConfig, default_config
+from grasp_learning.env import GraspVecEnv, secured_contacts
+
+TASKS = ("static", "slide", "carried", "reactive", "close_fingers", "shallow_grasp")
+SECURE_SPEED = 0.01  # m/s
+SECURE_HOLD = 0.3  # s
+REACTIVE_DISTANCE = 0.02  # m, hand-object distance that triggers the reactive push
+REACTIVE_SPEED = 1.25  # m/s
+NOISE_SIGMA = 0.01  # m, Eq. 7
+
+
+class Policy(Protocol):
+    def reset(self, env_ids: np.ndarray | None = None) -> None: ...
+    def __call__(self, obs: np.ndarray) -> np.ndarray: ...
+
+
+def trial_seed(obj: str, task: str, index: int) -> int:
+    """A fixed seed per (object, task, trial index), the same on every machine."""
+    return zlib.crc32(f"{obj}|{task}|{index}".encode())
+
+
+@dataclass
+class TrialResult:
+    obj: str
+    task: str
+    index: int
+    seed: int
+    noise: bool
+    test: str  # "lift" or "shake"
+    success: bool
+    reason: str
+    time_held: float
+    clearance: float
+    secured_at: float | None  # s from the start of the interaction
+    failure_at: float | None  # s: the push, or 0 for key initial states
+    recovery_time: float | None  # s, only for successful trials with a failure event
+    outer_contact: bool
+    ended_early: str | None  # "self_collision" or "ground" when the interaction ended early
+    interaction_s: float
+
+    def as_dict(self) -> dict:
+        return asdict(self)
+
+
+def _relative_speed(env: GraspVecEnv) -> np.ndarray:
+    """Object centre-of-mass speed relative to the hand (rigidly moving wrist frame)."""
+    sim = env.sim
+    qvel_w = sim.qvel[:, sim.wrist_dadr]
+    wrist_pos = np.asarray(hand.HOME_WRIST) + sim.wrist_q()[:, :3]
+    com = sim.object_com()
+    omega = np.zeros((env.n_envs, 3))
+    omega[:, 2] = qvel_w[:, 3]
+    v_hand = qvel_w[:, :3] + np.cross(omega, com - wrist_pos)
+    return np.linalg.norm(sim.object_vel()[:, :3] - v_hand, axis=1)
+
+
+def _hand_object_distance(env: GraspVecEnv) -> np.ndarray:
+    """True distance key points -> object surface (vertex sample), for the reactive trigger."""
+    kp = env.last.keypoints
+    out = np.empty(env.n_envs)
+    for e in range(env.n_envs):
+        v = env.sim.object_vertices_world(e)
+        if len(v) > 3000:
+            v = v[:: len(v) // 3000 + 1]
+        out[e] = np.linalg.norm(kp[e][:, None] - v[None], axis=-1).min()
+    return out
+
+
+def run_trials(
+    policy: Policy,
+    spec: ObjectSpec,
+    task: str,
+    indices: list[int] | range,
+    noise: bool = False,
+    test: str = "lift",
+    config: EnvConfig | None = None,
+) -> list[TrialResult]:
+    """Run trials `indices` of one object and task, batched; returns one result each."""
+    if task not in TASKS:
+        raise ValueError(f"unknown task {task!r}; known: {', '.join(TASKS)}")
+    if test not in ("lift", "shake"):
+        raise ValueError(f"unknown test {test!r}: lift or shake")
+    indices = list(indices)
+    n = len(indices)
+    cfg = EnvConfig.from_dict({**(config or default_config()).to_dict(),
+                               "noise_sigma": NOISE_SIGMA if noise else 0.0})  # fmt: skip
+    env = GraspVecEnv(n, cfg, objects=[spec])
+    seeds = [trial_seed(spec.name, task, i) for i in indices]
+    for e, s in enumerate(seeds):
+        env.rngs[e] = np.random.default_rng(s)
+        kind = task if task in ("close_fingers", "shallow_grasp") else "normal"
+        motion = task if task in ("slide", "carried") else "static"
+        env.force_start(e, obj=0, kind=kind, motion=motion)
+    obs = env.reset()
+    policy.reset(np.arange(n))
+    dt = env.sim.control_dt
+    active = np.ones(n, bool)
+    ended: list[str | None] = [None] * n
+    interaction = np.full(n, cfg.max_steps * dt)
+    failure_at = np.full(n, np.nan)
+    if task in ("close_fingers", "shallow_grasp"):
+        failure_at[:] = 0.0
+    pushed = np.zeros(n, bool)
+    push_rng = [np.random.default_rng([s, 1]) for s in seeds]
+    hold = np.zeros(n)
+    secured_at = np.full(n, np.nan)
+    outer = np.zeros(n, bool)
+    held_action = np.zeros((n, 7))
+    for k in range(cfg.max_steps):
+        act = np.asarray(policy(obs), dtype=float)
+        act[~active] = held_action[~active]
+        held_action[active] = act[active]
+        obs, _, term, _, _, c = env.advance(act)
+        t = (k + 1) * dt
+        outer |= c.outer & active
+        ok = secured_contacts(c) & (_relative_speed(env) < SECURE_SPEED) & active
+        hold = np.where(ok, hold + dt, 0.0)
+        new = (hold >= SECURE_HOLD - 1e-9) & np.isnan(secured_at)
+        if task == "reactive":
+            new &= pushed
+        secured_at[new] = t
+        if task == "reactive" and (~pushed & active).any():
+            near = _hand_object_distance(env) < REACTIVE_DISTANCE
+            for e in np.flatnonzero(near & ~pushed & active):
+                ang = push_rng[e].uniform(0, 2 * np.pi)
+                env.sim.push([e], np.array([[np.cos(ang), np.sin(ang), 0.0]]) * REACTIVE_SPEED)
+                pushed[e] = True
+                failure_at[e] = t
+                hold[e] = 0.0
+                secured_at[e] = np.nan
+        for e in np.flatnonzero(term & active):
+            active[e] = False
+            ended[e] = "self_collision" if c.self_collision[e] else "ground"
+            interaction[e] = t
+        if not active.any():
+            break
+    res = lift.lift_test(env.sim, shake=(test == "shake"), rng=np.random.default_rng(seeds[0]))
+    out = []
+    for e, (i, s, r) in enumerate(zip(indices, seeds, res, strict=True)):
+        fa = None if np.isnan(failure_at[e]) else float(failure_at[e])
+        sa = None if np.isnan(secured_at[e]) else float(secured_at[e])
+        rec = sa - fa if (r.success and fa is not None and sa is not None) else None
+        out.append(
+            TrialResult(
+                obj=spec.name, task=task, index=i, seed=s, noise=noise, test=test,
+                success=r.success, reason=r.reason, time_held=r.time_held,
+                clearance=r.clearance, secured_at=sa, failure_at=fa, recovery_time=rec,
+                outer_contact=bool(outer[e]), ended_early=ended[e],
+                interaction_s=float(interaction[e]),
+            )
+        )  # fmt: skip
+    return out
+
+
+def summarize(results: list[TrialResult]) -> dict:
+    """Success rate, recovery statistics and reopening collisions of a set of trials."""
+    n = len(results)
+    if n == 0:
+        return {"n": 0}
+    succ = [r.success for r in results]
+    rec = [r.recovery_time for r in results if r.recovery_time is not None]
+    with_failure = [r for r in results if r.failure_at is not None]
+    return {
+        "n": n,
+        "success_rate": float(np.mean(succ)),
+        "recovered_fraction": (len(rec) / len(with_failure)) if with_failure else None,
+        "recovery_time_mean": float(np.mean(rec)) if rec else None,
+        "recovery_time_median": float(np.median(rec)) if rec else None,
+        "clean_reopen_success": float(np.mean([r.success and not r.outer_contact
+                                               for r in results])),  # fmt: skip
+        "outer_contact_fraction": float(np.mean([r.outer_contact for r in results])),
+    }

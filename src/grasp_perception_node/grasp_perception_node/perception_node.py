@@ -1,0 +1,331 @@
+"""perception_node: both cameras' clouds + /joint_states -> the observation vector S.
+
+Subscribes:
+  /grasp/camera_{1,2}/points  sensor_msgs/PointCloud2 (world frame, x y z rgb), best effort
+  /joint_states               sensor_msgs/JointState, hand.ALL_JOINTS (position and effort)
+  /grasp/object_info          std_msgs/String JSON, latched: object colour and episode starts
+Publishes (each stamped with the clouds' stamp):
+  /grasp/observation          sensor_msgs/JointState, frame_id = obs_layout.VERSION
+  /grasp/observation_layout   std_msgs/String JSON, latched (obs_layout.describe() + names)
+  /grasp/downsampled_points   sensor_msgs/PointCloud2, the 32 points P (world frame)
+  /grasp/keypoint_markers     visualization_msgs/MarkerArray (key points, nearest points)
+  ~/stats                     std_msgs/String JSON of the counters, every stats_period_s
+
+The two clouds of one instant are paired by exact stamp equality, and joined with the joint
+state of that same stamp (the simulator publishes both at each control-period end); a pair
+whose joint state was lost uses the newest older one (counted as inexact). A pair repeated with
+an already processed stamp (a lockstep simulator re-publishing its frame) re-publishes the cached
+observation, so the filters advance once per instant. At the first pair of a new episode
+(stamp >= the object info's reset stamp) the low-pass filters restart at that joint state, as
+the offline environment does at its reset. The core is grasp_perception_node.observation
+.Perception with one environment; Eq. 7 noise by parameter noise_sigma (0 = off), seeded by
+noise_seed. Bad input (missing fields, no colour, wrong frame, unknown or missing joint names,
+non-finite values) is logged (throttled), dropped and counted; nothing crashes the node.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from collections import OrderedDict, deque
+
+import numpy as np
+import rclpy
+from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
+from rclpy.clock import Clock, ClockType
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from sensor_msgs.msg import JointState, PointCloud2
+from std_msgs.msg import String
+from visualization_msgs.msg import MarkerArray
+
+from grasp_msgs_py import contract, hand, obs_layout, qos, services
+from grasp_msgs_py import convert as cv
+from grasp_perception_node.filters import DEFAULT_CUTOFFS
+from grasp_perception_node.observation import Perception
+from grasp_perception_node.segmentation import COLOR_TOL, rgb8
+
+MOTOR_JOINTS = ("f1_spread", "f1_prox", "f2_prox", "f3_prox")  # efforts = finger motor torques
+_JS_INDEX = {n: i for i, n in enumerate(hand.ALL_JOINTS)}
+_FINGER = [_JS_INDEX[n] for n in hand.FINGER_JOINTS]
+_WRIST = [_JS_INDEX[n] for n in hand.WRIST_JOINTS]
+_MOTOR = [_JS_INDEX[n] for n in MOTOR_JOINTS]
+MAX_PENDING = 8  # unpaired cloud instants kept
+JS_HISTORY = 64  # joint states kept for pairing (0.64 s at 100 Hz)
+
+
+def _descriptor(description: str, lo: float | None = None, hi: float | None = None,
+                read_only: bool = True) -> ParameterDescriptor:  # fmt: skip
+    d = ParameterDescriptor(description=description, read_only=read_only)
+    if lo is not None:
+        d.floating_point_range = [FloatingPointRange(from_value=lo, to_value=hi, step=0.0)]
+    return d
+
+
+class PerceptionNode(Node):
+    def __init__(self, **kwargs) -> None:
+        super().__init__("perception_node", **kwargs)
+        p = self.declare_parameter
+        p("noise_sigma", 0.0, _descriptor("Eq. 7 noise sigma on the raw merged cloud (m); 0 = off",
+                                          0.0, 0.1))  # fmt: skip
+        p("noise_seed", 0, _descriptor("seed of the noise stream"))
+        p("filter_rate_hz", contract.CLOUD_RATE_HZ, _descriptor(
+            "rate the q / tau low-pass filters are discretised for (= the cloud rate)",
+            0.1, 1000.0))
+        p("q_cutoff_hz", DEFAULT_CUTOFFS["q"], _descriptor("cut-off of the finger-angle filter",
+                                                           0.01, 1000.0))  # fmt: skip
+        p("tau_cutoff_hz", DEFAULT_CUTOFFS["tau"], _descriptor("cut-off of the torque filter",
+                                                               0.01, 1000.0))  # fmt: skip
+        p("color_tol", COLOR_TOL, _descriptor("segmentation: max per-channel colour difference"))
+        p("publish_debug", True, _descriptor(
+            "publish the 32-point cloud and key-point markers (only while someone subscribes)"))
+        p("stats_period_s", 2.0, _descriptor("period of ~/stats (wall s)", 0.1, 3600.0))
+        p("log_throttle_s", 2.0, _descriptor(
+            "the same kind of bad input is logged at most once per this (wall s)", 0.0, 3600.0))
+        g = lambda n: self.get_parameter(n).value  # noqa: E731
+        sigma = float(g("noise_sigma"))
+        self.core_args = dict(
+            noise_sigma=sigma,
+            rng=np.random.default_rng(int(g("noise_seed"))) if sigma > 0 else None,
+            rate_hz=float(g("filter_rate_hz")),
+            cutoffs={"q": float(g("q_cutoff_hz")), "tau": float(g("tau_cutoff_hz"))},
+            color_tol=int(g("color_tol")),
+        )
+        self.perception: Perception | None = None
+        self.publish_debug = bool(g("publish_debug"))
+        self.drops = services.DropLog(self.get_logger().error, float(g("log_throttle_s")))
+        self.counts = {"pairs": 0, "observations": 0, "repeated": 0, "inexact_joint_state": 0,
+                       "episodes": 0}  # fmt: skip
+        self.proc_ms: deque[float] = deque(maxlen=200)
+
+        self.info: dict | None = None
+        self.reset_ns: int | None = None  # the current episode's first stamp
+        self.episode_started = False
+        self.pending: OrderedDict[int, dict[int, tuple]] = OrderedDict()  # stamp -> cam -> cloud
+        self.ready: OrderedDict[int, tuple] = OrderedDict()  # complete pairs awaiting a JS
+        self.js: deque[tuple[int, np.ndarray, np.ndarray]] = deque(maxlen=JS_HISTORY)
+        self.last_ns = -1
+        self.last_msg: JointState | None = None
+        self._state = ""
+
+        t = qos.TOPIC_QOS
+        self.pub_obs = self.create_publisher(JointState, contract.OBSERVATION,
+                                             t[contract.OBSERVATION])  # fmt: skip
+        self.pub_layout = self.create_publisher(String, contract.OBSERVATION_LAYOUT,
+                                                t[contract.OBSERVATION_LAYOUT])  # fmt: skip
+        self.pub_points = self.create_publisher(PointCloud2, contract.DOWNSAMPLED_POINTS,
+                                                t[contract.DOWNSAMPLED_POINTS])  # fmt: skip
+        self.pub_markers = self.create_publisher(MarkerArray, contract.KEYPOINT_MARKERS,
+                                                 t[contract.KEYPOINT_MARKERS])  # fmt: skip
+        self.pub_stats = self.create_publisher(String, services.STATS, qos.STATE_QOS)
+        self.pub_layout.publish(cv.layout_to_msg(obs_layout.describe(), obs_layout.entry_names()))
+        for ci, topic in enumerate(contract.CAMERA_POINTS):
+            self.create_subscription(PointCloud2, topic, lambda m, ci=ci: self._on_cloud(ci, m),
+                                     t[topic])  # fmt: skip
+        self.create_subscription(JointState, contract.JOINT_STATES, self._on_joint_state,
+                                 t[contract.JOINT_STATES])  # fmt: skip
+        self.create_subscription(String, services.OBJECT_INFO, self._on_object_info,
+                                 qos.LATCHED_QOS)  # fmt: skip
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self.create_timer(float(g("stats_period_s")), self._publish_stats, clock=steady)
+        self._logged_drops = 0
+        self._set_state("waiting for object info", f"on {services.OBJECT_INFO}")
+
+    def _set_state(self, state: str, why: str = "") -> None:
+        if state != self._state:
+            self._state = state
+            self.get_logger().info(f"state -> {state}" + (f": {why}" if why else ""))
+
+    # ------------------------------------------------------------------ inputs
+    def _on_object_info(self, msg: String) -> None:
+        try:
+            info = json.loads(msg.data)
+            rgba = info["object"]["rgba"]
+            reset_ns = int(info["reset_ns"])
+            rgb = rgb8(rgba)
+            if rgb.shape != (3,):
+                raise ValueError(f"rgba {rgba!r} is not 3 or 4 numbers")
+        except (ValueError, KeyError, TypeError) as e:
+            self.drops.drop("bad_object_info", f"dropped object info on {services.OBJECT_INFO}: "
+                            f"{type(e).__name__}: {e}")  # fmt: skip
+            return
+        self.info = info
+        self.reset_ns = reset_ns
+        self.episode_started = False
+        if self.perception is None:
+            self.perception = Perception(1, rgb, **self.core_args)
+        else:
+            self.perception.set_object_color(rgb)
+        # clouds of the old episode still waiting are worthless now
+        for ns in [k for k in self.pending if k < reset_ns]:
+            del self.pending[ns]
+        for ns in [k for k in self.ready if k < reset_ns]:
+            del self.ready[ns]
+        self._set_state("running", f"episode {info.get('episode')}: {info['object'].get('name')}"
+                        f" rgb {rgb.tolist()}")  # fmt: skip
+
+    def _on_joint_state(self, msg: JointState) -> None:
+        try:
+            j = cv.msg_to_joints(msg, hand.ALL_JOINTS)
+            if j["position"] is None or j["effort"] is None:
+                raise ValueError("JointState needs position and effort values")
+            pos, eff = j["position"], j["effort"]
+            if not (np.isfinite(pos).all() and np.isfinite(eff).all()):
+                raise ValueError("JointState has non-finite position or effort values")
+        except ValueError as e:
+            self.drops.drop("bad_joint_state", f"dropped a joint state on "
+                            f"{contract.JOINT_STATES}: {e}")  # fmt: skip
+            return
+        ns = cv.stamp_to_ns(msg.header.stamp)
+        if self.js and ns < self.js[-1][0]:  # time went back: an old or restarted source
+            self.js.clear()
+        self.js.append((ns, pos, eff))
+        self._drain()
+
+    def _on_cloud(self, cam: int, msg: PointCloud2) -> None:
+        topic = contract.CAMERA_POINTS[cam]
+        try:
+            if msg.header.frame_id != contract.WORLD_FRAME:
+                raise ValueError(f"frame_id {msg.header.frame_id!r}, expected "
+                                 f"{contract.WORLD_FRAME!r} (no TF lookup here)")  # fmt: skip
+            xyz, rgb = cv.msg_to_cloud(msg)
+            if rgb is None:
+                raise ValueError("PointCloud2 has no rgb/rgba field: colour segmentation needs it")
+        except (ValueError, TypeError, KeyError) as e:
+            self.drops.drop("bad_cloud", f"dropped a cloud on {topic}: {e}")
+            return
+        ns = cv.stamp_to_ns(msg.header.stamp)
+        if ns == self.last_ns and self.last_msg is not None:
+            # a re-published frame: answer it again with the same observation
+            if cam == 0:
+                self.counts["repeated"] += 1
+                self.pub_obs.publish(self.last_msg)
+            return
+        if ns < self.last_ns:
+            self.drops.drop("late_cloud", f"dropped a cloud on {topic}: stamp "
+                            f"{ns / 1e9:.3f} s is older than the last processed "
+                            f"{self.last_ns / 1e9:.3f} s")  # fmt: skip
+            return
+        if self.reset_ns is not None and ns < self.reset_ns:
+            return  # of an episode already replaced
+        slot = self.pending.setdefault(ns, {})
+        slot[cam] = (xyz, rgb)
+        if len(slot) == len(contract.CAMERA_POINTS):
+            del self.pending[ns]
+            self.ready[ns] = tuple(slot[c] for c in range(len(contract.CAMERA_POINTS)))
+            # an older instant still missing a camera will not be completed any more
+            for old in [k for k in self.pending if k < ns]:
+                del self.pending[old]
+                self.drops.drop("unpaired_cloud", f"an instant at {old / 1e9:.3f} s lacks a "
+                                "camera's cloud: skipped")  # fmt: skip
+            self._drain()
+        while len(self.pending) > MAX_PENDING:
+            old, _ = self.pending.popitem(last=False)
+            self.drops.drop("unpaired_cloud", f"an instant at {old / 1e9:.3f} s lacks a camera's "
+                            "cloud: skipped")  # fmt: skip
+
+    # ------------------------------------------------------------------ processing
+    def _joint_state_for(self, ns: int) -> tuple[tuple | None, bool]:
+        """(joint state at stamp ns or the newest older one, exact?), or (None, False) while
+        the one for ns may still come."""
+        older = None
+        for entry in reversed(self.js):
+            if entry[0] == ns:
+                return entry, True
+            if entry[0] < ns:
+                older = entry
+                break
+        if self.js and self.js[-1][0] > ns:  # newer states exist: the exact one is lost
+            return older, False
+        return None, False
+
+    def _drain(self) -> None:
+        while self.ready:
+            ns, clouds = next(iter(self.ready.items()))
+            if self.perception is None:
+                del self.ready[ns]
+                self.drops.drop("no_object_info", "dropped a cloud pair: no object info yet "
+                                f"on {services.OBJECT_INFO} (the object's colour is unknown)")
+                continue
+            js, exact = self._joint_state_for(ns)
+            if js is None:
+                if self.js and self.js[-1][0] > ns:  # nothing older either
+                    del self.ready[ns]
+                    self.drops.drop("no_joint_state", f"dropped a cloud pair at {ns / 1e9:.3f} s:"
+                                    " no joint state at or before it")  # fmt: skip
+                    continue
+                return  # wait for the joint state of this instant
+            del self.ready[ns]
+            if not exact:
+                self.counts["inexact_joint_state"] += 1
+            try:
+                self._process(ns, clouds, js)
+            except Exception as e:  # noqa: BLE001 - a bad frame must not stop the node
+                self.drops.drop("processing_error", f"perception failed on the frame at "
+                                f"{ns / 1e9:.3f} s: {type(e).__name__}: {e}")  # fmt: skip
+
+    def _process(self, ns: int, clouds: tuple, js: tuple) -> None:
+        t0 = time.perf_counter()
+        _, pos, eff = js
+        q = pos[_FINGER]
+        wrist = pos[_WRIST]
+        tau = eff[_MOTOR] / hand.TAU_MAX
+        if self.reset_ns is not None and ns >= self.reset_ns and not self.episode_started:
+            self.perception.reset([0], q, tau)
+            self.episode_started = True
+            self.counts["episodes"] += 1
+        xyz = np.concatenate([c[0] for c in clouds])[None]
+        rgb = np.concatenate([c[1] for c in clouds])[None]
+        res = self.perception.process(xyz, rgb, None, q, wrist, tau)
+        stamp = cv.stamp_from_ns(ns)
+        msg = cv.obs_to_msg(res.obs[0], stamp, obs_layout.VERSION)
+        self.pub_obs.publish(msg)
+        self.last_ns, self.last_msg = ns, msg
+        self.counts["pairs"] += 1
+        self.counts["observations"] += 1
+        if self.publish_debug:
+            if self.pub_points.get_subscription_count() > 0:
+                n = int(res.n_valid[0])
+                pts = res.points[0, :n]
+                colour = np.broadcast_to(self.perception.obj_rgb[0], pts.shape).astype(np.uint8)
+                self.pub_points.publish(cv.cloud_to_msg(pts, colour, contract.DOWNSAMPLED_FRAME,
+                                                        stamp))  # fmt: skip
+            if self.pub_markers.get_subscription_count() > 0:
+                self.pub_markers.publish(cv.keypoint_markers(
+                    res.keypoints[0], res.nearest[0], contract.MARKER_FRAME, stamp))
+        self.proc_ms.append((time.perf_counter() - t0) * 1e3)
+
+    # ------------------------------------------------------------------ diagnostics
+    def _publish_stats(self) -> None:
+        ms = np.asarray(self.proc_ms) if self.proc_ms else np.zeros(1)
+        doc = {"node": self.get_name(), "state": self._state, **self.counts,
+               "process_ms_median": float(np.median(ms)), "process_ms_max": float(ms.max()),
+               "dropped": dict(self.drops.counts)}  # fmt: skip
+        self.pub_stats.publish(String(data=services.to_json(doc)))
+        total = self.drops.total()
+        if total > self._logged_drops:
+            self.get_logger().warning(f"dropped inputs so far: {dict(self.drops.counts)}")
+            self._logged_drops = total
+
+
+def main(args: list[str] | None = None) -> int:
+    rclpy.init(args=args)
+    node = None
+    rc = 0
+    try:
+        node = PerceptionNode()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except Exception as e:  # noqa: BLE001 - start-up errors: one clear line, exit 1
+        rclpy.logging.get_logger("perception_node").fatal(f"{type(e).__name__}: {e}")
+        rc = 1
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return rc
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,13 @@
+# Defaults of policy_node (grasp_policy_node.policy_node).
+policy_node:
+  ros__parameters:
+    use_sim_time: true           # obs_timeout_s and the hold timer run on the simulator's /clock
+    policy: learned              # learned (model_dir) | scripted (the baseline)
+    model_dir: models/ppo_grasp  # relative to the working directory
+    fallback_scripted: false     # a missing/broken model is fatal (exit 1) unless this is true
+    obs_timeout_s: 0.5           # no observation for this long -> hold still
+    hold_rate_hz: 25.0
+    action_cutoff_hz: 2.76       # the action filter of training (alpha 0.5 at 25 Hz)
+    action_rate_hz: 25.0
+    stats_period_s: 2.0
+    log_throttle_s: 2.0

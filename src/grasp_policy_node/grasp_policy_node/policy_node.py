@@ -1,0 +1,301 @@
+"""policy_node: observation -> command, with the learned PPO policy or the scripted baseline.
+
+Subscribes:
+  /grasp/observation         sensor_msgs/JointState, frame_id = layout version (checked)
+  /grasp/observation_layout  std_msgs/String JSON, latched (version and size checked)
+  /grasp/object_info         std_msgs/String JSON, latched: episode starts (filter restarts)
+Publishes:
+  /grasp/command             sensor_msgs/JointState, contract.COMMAND_NAMES, normalised
+                             actions in [-1, 1], stamped with the observation's (= cloud's) stamp
+  ~/stats                    std_msgs/String JSON of the counters, every stats_period_s
+
+Parameters select the policy ("learned": grasp_policy_node.policy.load_policy(model_dir);
+"scripted": the baseline). A learned model that is missing or fails to load is a fatal error
+(exit 1) with the PolicyLoadError's message, unless fallback_scripted is true. Every action goes
+through the ActionFilter (as in training); at the first observation of a new episode (stamp >=
+the object info's reset stamp) the policy and filter restart, the filter at the episode's
+filter_start (the closing command of a key initial state). When no observation arrived for
+obs_timeout_s of ROS time (sim time under use_sim_time), the node holds still: it publishes,
+at hold_rate_hz, zero wrist velocities and the last finger targets. An observation of another
+layout version, or a malformed one, is logged (throttled), dropped and counted.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from collections import deque
+from pathlib import Path
+
+import numpy as np
+import rclpy
+from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
+from rclpy.clock import Clock, ClockType
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+from std_msgs.msg import String
+
+from grasp_msgs_py import actions, contract, obs_layout, qos, services
+from grasp_msgs_py import convert as cv
+from grasp_policy_node.action_filter import DEFAULT_CUTOFF_HZ, ActionFilter
+
+POLICIES = ("learned", "scripted")
+
+
+def _descriptor(description: str, lo: float | None = None, hi: float | None = None,
+                read_only: bool = True) -> ParameterDescriptor:  # fmt: skip
+    d = ParameterDescriptor(description=description, read_only=read_only)
+    if lo is not None:
+        d.floating_point_range = [FloatingPointRange(from_value=lo, to_value=hi, step=0.0)]
+    return d
+
+
+class PolicyStartError(RuntimeError):
+    """The node cannot start (bad parameters or an unloadable model): main exits 1."""
+
+
+def make_policy(kind: str, model_dir: str, fallback_scripted: bool, logger,
+                scripted: dict | None = None) -> tuple[object, str]:  # fmt: skip
+    """(policy callable obs (E, SIZE) -> actions (E, 7), description); `scripted`: overrides
+    of the baseline's BaselineParams."""
+    if kind not in POLICIES:
+        raise PolicyStartError(f"parameter policy={kind!r}: expected one of {', '.join(POLICIES)}")
+    if kind == "learned":
+        from grasp_policy_node.policy import PolicyLoadError, load_policy
+
+        try:
+            pol = load_policy(model_dir)
+            card = getattr(pol, "card", {})
+            desc = f"learned policy from {Path(model_dir).resolve()}"
+            if card.get("steps") is not None:
+                desc += f" ({card['steps']} steps)"
+            return pol, desc
+        except PolicyLoadError as e:
+            if not fallback_scripted:
+                raise PolicyStartError(
+                    f"cannot load the learned policy: {e} (train one with grasp_train, run with "
+                    "policy:=scripted, or set fallback_scripted:=true)"
+                ) from e
+            logger.warning(f"cannot load the learned policy: {e}; falling back to the scripted "
+                           "baseline (fallback_scripted is true)")  # fmt: skip
+    from grasp_policy_node.scripted import ScriptedPolicy
+    from grasp_sim_node.baseline import BaselineParams
+
+    params = BaselineParams(**(scripted or {}))
+    return ScriptedPolicy(1, params), (f"scripted baseline (threshold {params.threshold:g} m, "
+                                       f"torque {params.torque:g} N m)")
+
+
+class PolicyNode(Node):
+    def __init__(self, **kwargs) -> None:
+        super().__init__("policy_node", **kwargs)
+        p = self.declare_parameter
+        p("policy", "learned", _descriptor("learned (model_dir) or scripted (the baseline)"))
+        p("model_dir", "models/ppo_grasp", _descriptor(
+            "directory of policy.safetensors + policy.json (relative to the working directory)"))
+        p("fallback_scripted", False, _descriptor(
+            "use the scripted baseline when the learned model is missing or fails to load"))
+        p("obs_timeout_s", 0.5, _descriptor(
+            "hold still when no observation came for this long (ROS time s)", 0.001, 3600.0,
+            read_only=False))
+        p("hold_rate_hz", contract.POLICY_RATE_HZ, _descriptor(
+            "rate of the hold commands while observations are stale", 0.1, 1000.0))
+        p("action_cutoff_hz", DEFAULT_CUTOFF_HZ, _descriptor(
+            "low-pass cut-off of the actions (as in training)", 0.01, 1000.0))
+        p("action_rate_hz", contract.POLICY_RATE_HZ, _descriptor(
+            "rate the action filter is discretised for (= the observation rate)", 0.1, 1000.0))
+        from grasp_sim_node.baseline import BaselineParams
+
+        base = BaselineParams()
+        p("scripted_threshold", base.threshold, _descriptor(
+            "scripted: hand-object distance that starts the closing (m)", 0.0, 1.0))
+        p("scripted_torque", base.torque, _descriptor(
+            "scripted: torque of each flexion motor while closing (N m)", 0.0, 10.0))
+        p("stats_period_s", 2.0, _descriptor("period of ~/stats (wall s)", 0.1, 3600.0))
+        p("log_throttle_s", 2.0, _descriptor(
+            "the same kind of bad input is logged at most once per this (wall s)", 0.0, 3600.0))
+        g = lambda n: self.get_parameter(n).value  # noqa: E731
+        self.policy, self.description = make_policy(
+            str(g("policy")), str(g("model_dir")), bool(g("fallback_scripted")), self.get_logger(),
+            {"threshold": float(g("scripted_threshold")), "torque": float(g("scripted_torque"))},
+        )
+        self.filter = ActionFilter(1, float(g("action_cutoff_hz")), float(g("action_rate_hz")))
+        self.obs_timeout_ns = int(float(g("obs_timeout_s")) * 1e9)
+        self.drops = services.DropLog(self.get_logger().error, float(g("log_throttle_s")))
+        self.counts = {"observations": 0, "commands": 0, "repeated": 0, "hold_commands": 0,
+                       "episodes": 0}  # fmt: skip
+        self.infer_ms: deque[float] = deque(maxlen=200)
+        self.reset_ns: int | None = None
+        self.filter_start = np.zeros(actions.ACTION_SIZE)
+        self.episode_started = True  # until an object info says otherwise
+        self.last_ns = -1
+        self.last_msg: JointState | None = None
+        self.last_action = np.zeros(actions.ACTION_SIZE)
+        self.last_obs_time = None  # rclpy Time of the newest observation (ROS clock)
+        self.layout_ok: bool | None = None
+        self._state = ""
+
+        t = qos.TOPIC_QOS
+        self.pub_cmd = self.create_publisher(JointState, contract.COMMAND, t[contract.COMMAND])
+        self.pub_stats = self.create_publisher(String, services.STATS, qos.STATE_QOS)
+        self.create_subscription(JointState, contract.OBSERVATION, self._on_observation,
+                                 t[contract.OBSERVATION])  # fmt: skip
+        self.create_subscription(String, contract.OBSERVATION_LAYOUT, self._on_layout,
+                                 t[contract.OBSERVATION_LAYOUT])  # fmt: skip
+        self.create_subscription(String, services.OBJECT_INFO, self._on_object_info,
+                                 qos.LATCHED_QOS)  # fmt: skip
+        self.create_timer(1.0 / float(g("hold_rate_hz")), self._check_stale)  # ROS clock
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self.create_timer(float(g("stats_period_s")), self._publish_stats, clock=steady)
+        self._logged_drops = 0
+        self.get_logger().info(f"running the {self.description}")
+        self._set_state("waiting for observations", f"on {contract.OBSERVATION}")
+
+    def _set_state(self, state: str, why: str = "") -> None:
+        if state != self._state:
+            self._state = state
+            text = f"state -> {state}" + (f": {why}" if why else "")
+            # (one call site per severity: rclpy refuses a call site changing its severity)
+            if state == "holding":
+                self.get_logger().warning(text)
+            else:
+                self.get_logger().info(text)
+
+    # ------------------------------------------------------------------ inputs
+    def _on_layout(self, msg: String) -> None:
+        try:
+            doc = cv.msg_to_layout(msg)
+        except ValueError as e:
+            self.drops.drop("bad_layout", f"bad observation layout message: {e}")
+            return
+        ok = doc["version"] == obs_layout.VERSION and doc["size"] == obs_layout.SIZE
+        if ok != self.layout_ok:
+            if ok:
+                self.get_logger().info(f"observation layout {doc['version']} ({doc['size']} "
+                                       "values) matches the policy's")  # fmt: skip
+            else:
+                self.get_logger().error(
+                    f"observation layout {doc['version']!r} ({doc['size']} values) does not "
+                    f"match the policy's {obs_layout.VERSION!r} ({obs_layout.SIZE}): "
+                    "observations will be dropped"
+                )
+        self.layout_ok = ok
+
+    def _on_object_info(self, msg: String) -> None:
+        try:
+            info = json.loads(msg.data)
+            reset_ns = int(info["reset_ns"])
+            start = np.asarray(info.get("filter_start", [0.0] * actions.ACTION_SIZE), float)
+            if start.shape != (actions.ACTION_SIZE,) or not np.isfinite(start).all():
+                raise ValueError(f"filter_start {info.get('filter_start')!r}")
+        except (ValueError, KeyError, TypeError) as e:
+            self.drops.drop("bad_object_info", f"dropped object info on {services.OBJECT_INFO}: "
+                            f"{type(e).__name__}: {e}")  # fmt: skip
+            return
+        self.reset_ns = reset_ns
+        self.filter_start = np.clip(start, -1.0, 1.0)
+        self.episode_started = False
+        if self.last_ns >= reset_ns:  # the new episode's first observation came first
+            self._start_episode()
+
+    def _start_episode(self) -> None:
+        self.policy.reset(np.array([0]))
+        self.filter.reset()
+        self.filter.lowpass.state[0] = self.filter_start
+        self.last_action = self.filter_start.copy()
+        self.episode_started = True
+        self.counts["episodes"] += 1
+
+    def _on_observation(self, msg: JointState) -> None:
+        if self.layout_ok is False:
+            self.drops.drop("layout_mismatch", "dropped an observation: the published layout "
+                            f"does not match {obs_layout.VERSION!r}")  # fmt: skip
+            return
+        try:
+            obs, stamp, _ = cv.msg_to_obs(msg, obs_layout.SIZE, obs_layout.VERSION)
+        except ValueError as e:
+            self.drops.drop("bad_observation", f"dropped an observation on "
+                            f"{contract.OBSERVATION}: {e}")  # fmt: skip
+            return
+        ns = cv.stamp_to_ns(stamp)
+        self.last_obs_time = self.get_clock().now()
+        if ns == self.last_ns and self.last_msg is not None:  # a repeated frame: same answer
+            self.counts["repeated"] += 1
+            self.pub_cmd.publish(self.last_msg)
+            return
+        if ns < self.last_ns:
+            self.drops.drop("late_observation", f"dropped an observation at {ns / 1e9:.3f} s: "
+                            f"older than the last one ({self.last_ns / 1e9:.3f} s)")  # fmt: skip
+            return
+        if not self.episode_started and self.reset_ns is not None and ns >= self.reset_ns:
+            self._start_episode()
+        t0 = time.perf_counter()
+        try:
+            raw = np.asarray(self.policy(obs[None].astype(np.float64)), float).reshape(1, -1)
+            if raw.shape != (1, actions.ACTION_SIZE):
+                raise ValueError(f"policy returned shape {raw.shape}")
+        except Exception as e:  # noqa: BLE001 - a failing policy call must not kill the node
+            self.drops.drop("policy_error", f"policy failed: {type(e).__name__}: {e}")
+            return
+        action = np.clip(self.filter(raw)[0], -1.0, 1.0)
+        self.infer_ms.append((time.perf_counter() - t0) * 1e3)
+        out = cv.command_to_msg(action, stamp)
+        self.pub_cmd.publish(out)
+        self.last_ns, self.last_msg, self.last_action = ns, out, action
+        self.counts["observations"] += 1
+        self.counts["commands"] += 1
+        self._set_state("running")
+
+    # ------------------------------------------------------------------ watchdog
+    def _check_stale(self) -> None:
+        if self.last_obs_time is None:
+            return
+        now = self.get_clock().now()
+        age = (now - self.last_obs_time).nanoseconds
+        if age <= self.obs_timeout_ns:
+            return
+        hold = self.last_action.copy()
+        hold[:3] = 0.0  # vx, vy, wyaw: the wrist stops; the fingers keep their targets
+        self.pub_cmd.publish(cv.command_to_msg(hold, now))
+        self.counts["hold_commands"] += 1
+        self._set_state("holding", f"no observation for {age / 1e9:.2f} s: wrist stopped, "
+                        "fingers held")  # fmt: skip
+
+    # ------------------------------------------------------------------ diagnostics
+    def _publish_stats(self) -> None:
+        ms = np.asarray(self.infer_ms) if self.infer_ms else np.zeros(1)
+        doc = {"node": self.get_name(), "state": self._state, "policy": self.description,
+               **self.counts, "infer_ms_median": float(np.median(ms)),
+               "infer_ms_max": float(ms.max()), "dropped": dict(self.drops.counts)}  # fmt: skip
+        self.pub_stats.publish(String(data=services.to_json(doc)))
+        total = self.drops.total()
+        if total > self._logged_drops:
+            self.get_logger().warning(f"dropped inputs so far: {dict(self.drops.counts)}")
+            self._logged_drops = total
+
+
+def main(args: list[str] | None = None) -> int:
+    rclpy.init(args=args)
+    node = None
+    rc = 0
+    try:
+        node = PolicyNode()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except PolicyStartError as e:
+        rclpy.logging.get_logger("policy_node").fatal(str(e))
+        rc = 1
+    except Exception as e:  # noqa: BLE001 - other start-up errors: one clear line, exit 1
+        rclpy.logging.get_logger("policy_node").fatal(f"{type(e).__name__}: {e}")
+        rc = 1
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return rc
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

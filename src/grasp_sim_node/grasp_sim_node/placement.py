@@ -1,0 +1,71 @@
+"""Where episodes start: the object's pose and motion (paper section III-C).
+
+The object's centre is uniform in a 0.5 m x 0.5 m area in front of the palm (the palm's home
+position is the world origin, facing +x), at least 0.12 m from the palm centre, with a uniform
+random yaw, and never overlapping the open hand. Moving objects either slide (an initial
+horizontal velocity at the centre of mass, as in the paper) or are carried (a force-limited
+drive keeps a constant 0.05-0.2 m/s until the first hand contact, like a conveyor).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from grasp_msgs_py import hand
+from grasp_sim_node.object_spec import ObjectSpec
+
+AREA_X = (0.0, 0.5)  # m, in front of the palm's home position
+AREA_Y = (-0.25, 0.25)
+MIN_DISTANCE = 0.12  # m, palm centre to the nearest point of the object's footprint circle
+# The open hand's footprint (x ahead of the palm, |y|): the object's circle must stay clear.
+HAND_FOOTPRINT = (hand.KNUCKLE_X + hand.A2 + hand.A3 + 0.005, hand.A1 + hand.LINK_THICKNESS)
+SLIDE_SPEED = (0.1, 0.5)  # m/s, the sliding object's initial speed
+CARRY_SPEED = (0.05, 0.2)  # m/s, the carried object's constant speed
+
+
+@dataclass
+class Placement:
+    xy: np.ndarray  # (2,) object body origin, world
+    yaw: float
+    velocity: np.ndarray | None = None  # (2,) initial sliding velocity
+    carried: np.ndarray | None = None  # (2,) carried velocity
+
+
+def footprint_radius(spec: ObjectSpec) -> float:
+    """Radius of the object's footprint circle about its body origin."""
+    return float(np.max(np.linalg.norm(spec.visual_vertices[:, :2], axis=1)))
+
+
+def sample_placement(
+    rng: np.random.Generator, spec: ObjectSpec, motion: str = "static"
+) -> Placement:
+    """A random start; motion is "static", "slide" or "carried"."""
+    if motion not in ("static", "slide", "carried"):
+        raise ValueError(f"unknown motion {motion!r}: expected static, slide or carried")
+    r = footprint_radius(spec)
+    fx, fy = HAND_FOOTPRINT
+    for _ in range(1000):
+        xy = np.array([rng.uniform(*AREA_X), rng.uniform(*AREA_Y)])
+        if np.linalg.norm(xy) - r < MIN_DISTANCE:
+            continue
+        # distance from the circle's centre to the open hand's rectangle [0, fx] x [-fy, fy]
+        dx = max(0.0, xy[0] - fx)
+        dy = max(0.0, abs(xy[1]) - fy)
+        if np.hypot(dx, dy) < r + 0.005:
+            continue
+        break
+    else:  # pragma: no cover - the area always has room for objects the hand can grasp
+        raise RuntimeError(f"no free placement for {spec.name} (footprint radius {r:.3f} m)")
+    yaw = float(rng.uniform(0.0, 2.0 * np.pi))
+    p = Placement(xy=xy, yaw=yaw)
+    if motion != "static":
+        lo, hi = SLIDE_SPEED if motion == "slide" else CARRY_SPEED
+        ang = rng.uniform(0.0, 2.0 * np.pi)
+        v = rng.uniform(lo, hi) * np.array([np.cos(ang), np.sin(ang)])
+        if motion == "slide":
+            p.velocity = v
+        else:
+            p.carried = v
+    return p

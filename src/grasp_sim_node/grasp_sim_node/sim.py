@@ -1,0 +1,470 @@
+"""The ROS-free simulator: E copies of the scene stepped together by `mujoco.batch`.
+
+One class serves the vectorised learning environment (E many) and the ROS node and evaluation
+(E = 1): the same code path, so the same seed gives the same numbers in both. All arrays are
+(E, ...) numpy arrays; units are SI, frames REP 103 (see grasp_msgs_py.hand).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import mujoco
+import mujoco.batch
+import numpy as np
+
+from grasp_msgs_py import hand
+from grasp_sim_node import scene
+from grasp_sim_node.cameras import DEFAULT_CAMERAS, CameraRig, CameraSpec
+from grasp_sim_node.object_spec import ObjectSpec
+
+RAY_GROUPS = np.array([1, 1, 0, 0, 0, 0], dtype=np.uint8)  # ground/hand (0), object visuals (1)
+GRAVITY = 9.81
+
+
+@dataclass
+class SimConfig:
+    n_substeps: int = 20  # PD substeps (2 ms) per control step: 25 Hz control
+    nthread: int = 2  # threads of mujoco.batch (physics and rays)
+    cameras: tuple[CameraSpec, ...] = DEFAULT_CAMERAS
+    drive_gain: float = 20.0  # 1/s, carried-object speed servo (force = m * gain * error)
+    drive_force_factor: float = 1.5  # force limit of the carried drive, in units of mu m g
+
+
+@dataclass
+class Clouds:
+    """Ray-cast points of all cameras, padded to a common count M per environment."""
+
+    xyz: np.ndarray  # (E, M, 3) world frame
+    rgb: np.ndarray  # (E, M, 3) uint8, the hit geom's colour
+    mask: np.ndarray  # (E, M) bool, a real hit
+    geom: np.ndarray  # (E, M) int, hit geom id (-1 none): ground truth for checking segmentation
+    camera: np.ndarray  # (E, M) int, which camera
+    pixel: np.ndarray  # (E, M) int, row-major pixel index in that camera
+    depth: np.ndarray  # (E, M) depth along the optical axis
+
+
+@dataclass
+class ContactState:
+    geom_counts: np.ndarray  # (E, n_hand_geoms) contacts of each hand geom with the active object
+    inner_parts: np.ndarray  # (E, 4) bool: inner-surface contact of f1, f2, f3, palm
+    outer: np.ndarray  # (E,) bool: any outer-surface (back of a finger, knuckle, palm back)
+    links: np.ndarray  # (E,) int: number of hand links touching the object
+    fingers: np.ndarray  # (E, 3) bool: any contact of each finger with the object
+    self_collision: np.ndarray  # (E,) bool
+    ground: np.ndarray  # (E,) bool: hand touches the ground
+
+
+@dataclass
+class Disturbances:
+    force: np.ndarray  # (E, 3) timed external force on the object's centre of mass
+    remaining: np.ndarray  # (E,) substeps left for it
+    shake: np.ndarray  # (E, 3) the shake test's force
+    drive_vel: np.ndarray  # (E, 2) carried object's planar velocity
+    drive_on: np.ndarray  # (E,) bool
+
+
+class GraspSim:
+    """The hand, the objects (one active per environment), the cameras and disturbances."""
+
+    def __init__(self, objects: list[ObjectSpec], n_envs: int = 1, config: SimConfig | None = None):
+        self.cfg = config or SimConfig()
+        self.objects = list(objects)
+        self.n_envs = n_envs
+        self.model = scene.build_model(self.objects)
+        self.batch = mujoco.batch.Batch(
+            self.model, nsim=n_envs, nthread=min(self.cfg.nthread, n_envs)
+        )
+        self.rig = CameraRig(self.cfg.cameras)
+        m = self.model
+        self.dt = m.opt.timestep
+        self.control_dt = self.dt * self.cfg.n_substeps
+
+        jq = lambda n: m.jnt_qposadr[m.joint(n).id]  # noqa: E731
+        self.wrist_qadr = np.array([jq(n) for n in hand.WRIST_JOINTS])
+        self.finger_qadr = np.array([jq(n) for n in hand.FINGER_JOINTS])
+        self.finger_dadr = np.array([m.jnt_dofadr[m.joint(n).id] for n in hand.FINGER_JOINTS])
+        self.wrist_dadr = np.array([m.jnt_dofadr[m.joint(n).id] for n in hand.WRIST_JOINTS])
+        n_obj = len(objects)
+        self.obj_body = np.array([m.body(scene.object_body(i)).id for i in range(n_obj)])
+        self.obj_qadr = np.array([m.jnt_qposadr[m.body_jntadr[b]] for b in self.obj_body])
+        self.obj_dadr = np.array([m.jnt_dofadr[m.body_jntadr[b]] for b in self.obj_body])
+        self.obj_mass = np.array([o.mass for o in objects])
+        # each object's colliding geoms, switched off while it is parked
+        self.obj_coll = [np.flatnonzero((m.geom_bodyid == b) & (m.geom_contype > 0))
+                         for b in self.obj_body]  # fmt: skip
+        self.act_wrist = np.array([m.actuator(n).id for n in hand.WRIST_MOTORS])
+        self.act_finger = np.array([m.actuator(n).id for n in hand.FINGER_MOTORS])
+        self.wrist_actadr = m.actuator_actadr[self.act_wrist]
+        self.home_qpos = m.qpos0.copy()
+
+        names = [m.sensor(i).name for i in range(m.nsensor)]
+        ng = len(scene.HAND_GEOMS)
+        self.sens_obj = np.array(
+            [[names.index(f"c_{g.name}_obj{i}") for g in scene.HAND_GEOMS] for i in range(n_obj)]
+        )  # (n_obj, n_hand_geoms)
+        self.sens_self = np.array([i for i, n in enumerate(names) if n.startswith("self_")])
+        self.sens_ground = names.index("ground_hand")
+        self.geom_inner = np.array([g.inner for g in scene.HAND_GEOMS])
+        parts = hand.GRASP_PARTS
+        self.geom_part = np.array([parts.index(g.part) for g in scene.HAND_GEOMS])
+        links = scene.HAND_LINK_BODIES
+        self.geom_link = np.array([links.index(g.link) for g in scene.HAND_GEOMS])
+        assert self.sens_obj.shape == (len(objects), ng)
+        self.geom_rgb = np.clip(np.round(m.geom_rgba[:, :3] * 255), 0, 255).astype(np.uint8)
+        self.obj_rgb = np.array([np.round(np.asarray(o.rgba[:3]) * 255) for o in objects], np.uint8)
+
+        b = self.batch
+        self.qpos = b.bind("qpos")
+        self.qvel = b.bind("qvel")
+        self.ctrl = b.bind("ctrl")
+        self.act = b.bind("act")
+        self.xfrc = b.bind("xfrc_applied")
+        self.time = b.bind("time")
+        self.sensordata = b.bind("sensordata")
+        self.actuator_force = b.bind("actuator_force")
+        self.active = np.zeros(n_envs, dtype=np.int64)
+        if n_obj > 1:  # per-simulation parking switches
+            self.gravcomp = b.expand("body_gravcomp")
+            self.contype = b.expand("geom_contype")
+            self.conaffinity = b.expand("geom_conaffinity")
+        self.vz = np.zeros(n_envs)
+        self.dist = Disturbances(
+            np.zeros((n_envs, 3)), np.zeros(n_envs, np.int64), np.zeros((n_envs, 3)),
+            np.zeros((n_envs, 2)), np.zeros(n_envs, bool),
+        )  # fmt: skip
+        self.reset(
+            np.arange(n_envs),
+            obj_index=np.zeros(n_envs, int),
+            obj_xy=np.tile([0.3, 0.0], (n_envs, 1)),
+        )
+
+    # ------------------------------------------------------------------ reset
+    def reset(
+        self,
+        env_ids: np.ndarray,
+        obj_index: np.ndarray,
+        obj_xy: np.ndarray,
+        obj_yaw: np.ndarray | None = None,
+        obj_vel: np.ndarray | None = None,
+        finger_q: np.ndarray | None = None,
+        wrist: np.ndarray | None = None,
+        carried_vel: np.ndarray | None = None,
+        obj_z: np.ndarray | None = None,
+    ) -> None:
+        """Put the hand at `wrist` (default: home, fingers open), object `obj_index` on the ground.
+
+        obj_vel: (k, 2) initial planar velocity of the object (the paper's sliding object);
+        carried_vel: (k, 2) a force-limited drive keeps this velocity until the first hand contact.
+        """
+        ids = np.asarray(env_ids, dtype=np.int64)
+        k = len(ids)
+        if k == 0:
+            return
+        self.active[ids] = np.asarray(obj_index, dtype=np.int64)
+        if len(self.objects) > 1:
+            for e in ids:
+                for i, (body, geoms) in enumerate(zip(self.obj_body, self.obj_coll, strict=True)):
+                    on = i == self.active[e]
+                    self.gravcomp[e, body] = 0.0 if on else 1.0
+                    self.contype[e, geoms] = 1 if on else 0
+                    self.conaffinity[e, geoms] = 1 if on else 0
+        self.batch.reset(ids, stage=mujoco.mjtStage.mjSTAGE_NONE)
+        qpos = self.home_qpos[None].repeat(k, 0)
+        qvel = np.zeros((k, self.model.nv))
+        obj_index = np.asarray(obj_index, dtype=np.int64)
+        yaw = np.zeros(k) if obj_yaw is None else np.asarray(obj_yaw, float)
+        z = np.zeros(k) if obj_z is None else np.asarray(obj_z, float)
+        for row, (oi, xy, th, zz) in enumerate(zip(obj_index, obj_xy, yaw, z, strict=True)):
+            a = self.obj_qadr[oi]
+            qpos[row, a : a + 3] = (xy[0], xy[1], zz)
+            qpos[row, a + 3 : a + 7] = (np.cos(th / 2), 0.0, 0.0, np.sin(th / 2))
+            if obj_vel is not None:
+                qvel[row, self.obj_dadr[oi] : self.obj_dadr[oi] + 2] = obj_vel[row]
+        fq = np.zeros((k, 8)) if finger_q is None else np.asarray(finger_q, float)
+        wq = np.zeros((k, 4)) if wrist is None else np.asarray(wrist, float)
+        qpos[:, self.finger_qadr] = fq
+        qpos[:, self.wrist_qadr] = wq
+        self.qpos[ids] = qpos
+        self.qvel[ids] = qvel
+        act = np.zeros((k, self.model.na))
+        act[:, self.wrist_actadr] = wq
+        self.act[ids] = act
+        self.ctrl[ids] = 0.0
+        self.ctrl[ids[:, None], self.act_finger[None]] = self._finger_ctrl(fq)
+        self.xfrc[ids] = 0.0
+        self.vz[ids] = 0.0
+        d = self.dist
+        d.force[ids] = 0.0
+        d.remaining[ids] = 0
+        d.shake[ids] = 0.0
+        d.drive_on[ids] = carried_vel is not None
+        d.drive_vel[ids] = 0.0 if carried_vel is None else carried_vel
+        self.batch.forward(ids)
+
+    @staticmethod
+    def _finger_ctrl(fq: np.ndarray) -> np.ndarray:
+        """Motor setpoints that hold finger joints fq (k, 8) where they are."""
+        i = hand.FINGER_JOINTS.index
+        tendon = [fq[:, i(f"{f}_prox")] + fq[:, i(f"{f}_dist")] for f in hand.FINGERS]
+        return np.stack([fq[:, i("f1_spread")], *tendon], axis=1)
+
+    # ------------------------------------------------------------------ commands
+    def set_command(self, v_palm: np.ndarray, finger_targets: np.ndarray) -> None:
+        """Wrist velocities (E, 3) = vx, vy in the palm frame and yaw rate; finger targets (E, 4).
+
+        Finger targets are the spread angle and the three proximal angles (rad), clipped to the
+        joint ranges; a finger's motor drives its tendon to prox * (1 + COUPLING).
+        """
+        yaw = self.qpos[:, self.wrist_qadr[3]]
+        c, s = np.cos(yaw), np.sin(yaw)
+        vx = c * v_palm[:, 0] - s * v_palm[:, 1]
+        vy = s * v_palm[:, 0] + c * v_palm[:, 1]
+        ctrl = np.empty((self.n_envs, self.model.nu))
+        vmax, wmax = hand.WRIST_VMAX, hand.WRIST_WMAX
+        ctrl[:, self.act_wrist] = np.stack(
+            [np.clip(vx, -vmax, vmax), np.clip(vy, -vmax, vmax), self.vz,
+             np.clip(v_palm[:, 2], -wmax, wmax)], axis=1)  # fmt: skip
+        spread = np.clip(finger_targets[:, 0], *hand.SPREAD_RANGE)
+        prox = np.clip(finger_targets[:, 1:4], *hand.PROX_RANGE)
+        ctrl[:, self.act_finger] = np.concatenate([spread[:, None], prox * (1 + hand.COUPLING)], 1)
+        self.ctrl[:] = ctrl
+
+    # ------------------------------------------------------------------ stepping
+    def step(self, nstep: int | None = None, env_ids: np.ndarray | None = None) -> None:
+        """Advance the environments (all by default) by nstep substeps (default: one control step).
+
+        A timed force ends exactly on its substep: the call is split into chunks at those ends.
+        """
+        n = self.cfg.n_substeps if nstep is None else int(nstep)
+        ids = np.arange(self.n_envs) if env_ids is None else np.asarray(env_ids, np.int64)
+        d = self.dist
+        if d.drive_on[ids].any():  # the carried drive lets go at the first hand contact
+            touching = self.contacts().geom_counts.sum(1) > 0
+            d.drive_on[ids] &= ~touching[ids]
+        while n > 0:
+            rem = d.remaining[ids]
+            rem = rem[rem > 0]
+            chunk = int(min(n, rem.min())) if len(rem) else n
+            self._apply_object_forces()
+            self.batch.step(ids=None if env_ids is None else ids, nstep=chunk)
+            d.remaining[ids] = np.maximum(d.remaining[ids] - chunk, 0)
+            d.force[ids[d.remaining[ids] == 0]] = 0.0
+            n -= chunk
+
+    def _apply_object_forces(self) -> None:
+        """xfrc_applied of each active object: carried drive + timed force + shake force.
+
+        The drive acts like a conveyor belt, at ground level under the centre of mass (a force
+        at the centre of mass plus the matching torque), so it does not tip the object over.
+        """
+        e = np.arange(self.n_envs)
+        body = self.obj_body[self.active]
+        self.xfrc[:] = 0.0
+        f = self.dist.force + self.dist.shake
+        torque = np.zeros((self.n_envs, 3))
+        d = self.dist
+        if d.drive_on.any():
+            mass = self.obj_mass[self.active]
+            v = self.object_vel()[:, :2]
+            fmax = self.cfg.drive_force_factor * 0.8 * mass * GRAVITY
+            speed = np.linalg.norm(d.drive_vel, axis=1, keepdims=True)
+            ff = 0.8 * mass[:, None] * GRAVITY * d.drive_vel / np.maximum(speed, 1e-9)
+            fd = ff + mass[:, None] * self.cfg.drive_gain * (d.drive_vel - v)
+            norm = np.linalg.norm(fd, axis=1, keepdims=True)
+            fd *= np.minimum(1.0, fmax[:, None] / np.maximum(norm, 1e-12))
+            fd = np.where(d.drive_on[:, None], fd, 0.0)
+            f = f.copy()
+            f[:, :2] += fd
+            com_z = self.object_com()[:, 2]
+            lever = np.zeros((self.n_envs, 3))
+            lever[:, 2] = -com_z  # from the centre of mass down to the ground
+            torque = np.cross(lever, np.c_[fd, np.zeros(self.n_envs)])
+        self.xfrc[e, body, :3] = f
+        self.xfrc[e, body, 3:] = torque
+
+    # ------------------------------------------------------------------ disturbances
+    def push(self, env_ids: np.ndarray, dv: np.ndarray) -> None:
+        """Velocity impulse (k, 3) added to the active object's centre-of-mass velocity."""
+        ids = np.asarray(env_ids)
+        adr = self.obj_dadr[self.active[ids]]
+        for row, (e, a) in enumerate(zip(ids, adr, strict=True)):
+            self.qvel[e, a : a + 3] += dv[row]
+
+    def apply_force(self, env_ids: np.ndarray, force: np.ndarray, duration: float) -> None:
+        """External force (k, 3) N on the object's centre of mass for `duration` seconds."""
+        ids = np.asarray(env_ids)
+        self.dist.force[ids] = force
+        self.dist.remaining[ids] = max(1, int(round(duration / self.dt)))
+
+    def teleport(
+        self, env_ids: np.ndarray, pos: np.ndarray, quat: np.ndarray | None = None
+    ) -> None:
+        """Move the active object to pos (k, 3) (and quat (k, 4) w x y z), at rest."""
+        ids = np.asarray(env_ids)
+        for row, e in enumerate(ids):
+            a = self.obj_qadr[self.active[e]]
+            self.qpos[e, a : a + 3] = pos[row]
+            if quat is not None:
+                self.qpos[e, a + 3 : a + 7] = quat[row] / np.linalg.norm(quat[row])
+            dadr = self.obj_dadr[self.active[e]]
+            self.qvel[e, dadr : dadr + 6] = 0.0
+        self.batch.forward(ids)
+
+    # ------------------------------------------------------------------ readouts
+    def finger_q(self) -> np.ndarray:
+        return self.qpos[:, self.finger_qadr].copy()
+
+    def finger_qdot(self) -> np.ndarray:
+        return self.qvel[:, self.finger_dadr].copy()
+
+    def wrist_q(self) -> np.ndarray:
+        return self.qpos[:, self.wrist_qadr].copy()
+
+    def finger_tau(self) -> np.ndarray:
+        """Torques the PD layer commands on the four finger motors (N m)."""
+        return self.actuator_force[:, self.act_finger].copy()
+
+    def motor_qdot(self) -> np.ndarray:
+        """Velocities of the four finger motors' joints (spread, f1..f3 proximal), rad/s."""
+        i = hand.FINGER_JOINTS.index
+        cols = [i("f1_spread"), i("f1_prox"), i("f2_prox"), i("f3_prox")]
+        return self.qvel[:, self.finger_dadr[cols]].copy()
+
+    def object_pose(self) -> tuple[np.ndarray, np.ndarray]:
+        """Active object's body position (E, 3) and quaternion (E, 4) w x y z."""
+        adr = self.obj_qadr[self.active]
+        cols = adr[:, None] + np.arange(7)
+        q = np.take_along_axis(self.qpos, cols, axis=1)
+        return q[:, :3].copy(), q[:, 3:].copy()
+
+    def object_vel(self) -> np.ndarray:
+        """Active object's linear (world) and angular velocity (E, 6)."""
+        adr = self.obj_dadr[self.active]
+        return np.take_along_axis(self.qvel, adr[:, None] + np.arange(6), axis=1)
+
+    def object_com(self) -> np.ndarray:
+        pos, quat = self.object_pose()
+        com = np.array([self.objects[i].com for i in self.active])
+        return pos + _rotate(quat, com)
+
+    def palm_pose(self) -> tuple[np.ndarray, np.ndarray]:
+        return hand.palm_pose_world(self.wrist_q())
+
+    def object_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """World bounding-sphere centre (E, 3) and radius (E,) of each active object."""
+        pos, quat = self.object_pose()
+        c = np.array([self.objects[i].bound_center for i in self.active])
+        r = np.array([self.objects[i].radius for i in self.active])
+        return pos + _rotate(quat, c), r
+
+    def object_box_corners(self) -> np.ndarray:
+        """World corners (E, 8, 3) of each active object's body-frame bounding box."""
+        pos, quat = self.object_pose()
+        corners = np.array([self.objects[i].box_corners for i in self.active])  # (E, 8, 3)
+        return pos[:, None] + _rotate(
+            np.broadcast_to(quat[:, None], corners.shape[:2] + (4,)), corners
+        )
+
+    def object_vertices_world(self, env: int) -> np.ndarray:
+        pos, quat = self.object_pose()
+        v = self.objects[self.active[env]].visual_vertices
+        return pos[env] + _rotate(np.broadcast_to(quat[env], (len(v), 4)), v)
+
+    def contacts(self) -> ContactState:
+        """Contact flags of the last substep, from MuJoCo contact sensors."""
+        e = np.arange(self.n_envs)
+        cols = self.sens_obj[self.active]  # (E, n_hand_geoms)
+        counts = self.sensordata[e[:, None], cols]
+        touch = counts > 0
+        inner_parts = np.zeros((self.n_envs, len(hand.GRASP_PARTS)), bool)
+        for p in range(len(hand.GRASP_PARTS)):
+            sel = self.geom_inner & (self.geom_part == p)
+            inner_parts[:, p] = touch[:, sel].any(1)
+        fingers = np.stack([touch[:, self.geom_part == p].any(1) for p in range(3)], axis=1)
+        links = np.zeros((self.n_envs, len(scene.HAND_LINK_BODIES)), bool)
+        for li in range(links.shape[1]):
+            links[:, li] = touch[:, self.geom_link == li].any(1)
+        return ContactState(
+            geom_counts=counts,
+            inner_parts=inner_parts,
+            outer=touch[:, ~self.geom_inner].any(1),
+            links=links.sum(1),
+            fingers=fingers,
+            self_collision=(self.sensordata[:, self.sens_self] > 0).any(1),
+            ground=self.sensordata[:, self.sens_ground] > 0,
+        )
+
+    # ------------------------------------------------------------------ cameras
+    def cast(self, roi: bool = True, env_ids: np.ndarray | None = None) -> Clouds:
+        """Cast both cameras in the environments (all by default; rows follow env_ids).
+
+        With roi, only the pixels inside the projection of the object's bounding box are cast.
+        """
+        ids = np.arange(self.n_envs) if env_ids is None else np.asarray(env_ids, np.int64)
+        k = len(ids)
+        per_cam = []
+        if roi:
+            pos, quat = self.object_pose()
+            rot = _quat_to_mat(quat[ids])
+            lo = np.array([self.objects[i].bound_lo for i in self.active[ids]])
+            hi = np.array([self.objects[i].bound_hi for i in self.active[ids]])
+        for ci, cam in enumerate(self.rig.cameras):
+            if roi:
+                idx, valid = self.rig.roi_pixels(ci, pos[ids], rot, lo, hi)
+            else:
+                idx = np.broadcast_to(np.arange(cam.width * cam.height), (k, cam.width * cam.height))
+                valid = np.ones(idx.shape, bool)
+            vec = self.rig.dirs_world[ci][idx]  # (k, n, 3)
+            dist, geom = self.batch.ray(
+                self.rig.origin[ci], vec, geomgroup=RAY_GROUPS,
+                ids=None if env_ids is None else ids,
+            )  # fmt: skip
+            hit = valid & (geom >= 0)
+            xyz = self.rig.origin[ci] + vec * dist[..., None]
+            per_cam.append((xyz, hit, geom, idx, dist, ci))
+        xyz = np.concatenate([c[0] for c in per_cam], axis=1)
+        mask = np.concatenate([c[1] for c in per_cam], axis=1)
+        geom = np.concatenate([np.where(c[1], c[2], -1) for c in per_cam], axis=1)
+        pixel = np.concatenate([c[3] for c in per_cam], axis=1)
+        depth = np.concatenate([np.where(c[1], c[4], np.nan) for c in per_cam], axis=1)
+        camera = np.concatenate([np.full(c[3].shape, c[5]) for c in per_cam], axis=1)
+        rgb = self.geom_rgb[np.maximum(geom, 0)]
+        rgb[~mask] = 0
+        return Clouds(
+            xyz=xyz, rgb=rgb, mask=mask, geom=geom, camera=camera, pixel=pixel, depth=depth
+        )
+
+    def depth_image(self, env: int, cam: int) -> np.ndarray:
+        """Full-frame depth image (H, W) float32 in metres, NaN where nothing is hit."""
+        spec = self.rig.cameras[cam]
+        dist, geom = self.batch.ray(
+            self.rig.origin[cam], self.rig.dirs_world[cam], geomgroup=RAY_GROUPS, ids=[env]
+        )
+        depth = np.where(geom[0] >= 0, dist[0], np.nan).astype(np.float32)
+        return depth.reshape(spec.height, spec.width)
+
+    def get_data(self, env: int = 0) -> mujoco.MjData:
+        """A full MjData of one environment (for rendering or debugging)."""
+        return self.batch.get_data(env)
+
+
+def _quat_to_mat(quat: np.ndarray) -> np.ndarray:
+    """Rotation matrices (..., 3, 3) of unit quaternions (..., 4) w x y z."""
+    w, x, y, z = np.moveaxis(np.asarray(quat, float), -1, 0)
+    return np.stack(
+        [
+            np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], -1),
+            np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], -1),
+            np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1),
+        ],
+        -2,
+    )
+
+
+def _rotate(quat: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """Rotate vectors v (..., 3) by unit quaternions (..., 4) w x y z."""
+    w = quat[..., :1]
+    u = quat[..., 1:]
+    t = 2.0 * np.cross(u, v)
+    return v + w * t + np.cross(u, t)

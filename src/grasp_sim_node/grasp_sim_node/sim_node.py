@@ -1,0 +1,748 @@
+"""sim_node: the MuJoCo simulator (grasp_sim_node.sim.GraspSim, one environment) on ROS 2.
+
+Publishes (all on simulated time; everything of one instant carries that instant's stamp):
+  /clock                          rosgraph_msgs/Clock          every joint-state tick
+  /joint_states                   sensor_msgs/JointState       hand.ALL_JOINTS; effort = the PD
+                                  layer's generalised actuator forces (qfrc_actuator), so the
+                                  efforts of f1_spread, f1_prox, f2_prox, f3_prox are the four
+                                  finger motor torques
+  /grasp/palm_pose, /grasp/object_pose (ground truth)   geometry_msgs/PoseStamped, world frame
+  /grasp/camera_{1,2}/points      sensor_msgs/PointCloud2      world frame, x y z rgb
+  /grasp/camera_{1,2}/camera_info sensor_msgs/CameraInfo       camera_N_optical
+  /grasp/object_info              std_msgs/String JSON, latched: the episode's object and start
+  /grasp/contact_state            std_msgs/String JSON per control step: contacts, secured grasp
+  ~/stats                         std_msgs/String JSON of the counters, every stats_period_s
+Subscribes: /grasp/command (sensor_msgs/JointState of normalised actions, contract.COMMAND_NAMES)
+Services: /grasp/reset, /grasp/disturb, /grasp/lift_test (rcl_interfaces/srv/SetParameters as
+  typed argument lists, see grasp_msgs_py.services), /grasp/step (std_srvs/srv/Trigger).
+
+Timing: the physics advances in joint-state ticks (5 substeps of 2 ms at 100 Hz); a control
+period is 20 substeps (25 Hz). A command is applied at the start of a period (as in the offline
+environment: filter -> actions.to_physical -> set_command -> step), clouds are cast at its end.
+Free-running (lockstep false), ticks are paced to real_time_factor (0: as fast as possible);
+with lockstep true, one period runs per /grasp/step call, or, with lockstep_on_command, per
+command answering the latest cloud (stamp equality), still capped by real_time_factor. A lockstep
+sim that gets no answer within lockstep_wait_s re-publishes its latest frame (same stamps).
+Watchdog (free-running): when the newest command is older than command_timeout_s of sim time,
+the wrist velocities are zeroed and the fingers hold their last targets.
+
+Sim time stays monotonic across resets (a new episode starts one control period after the end
+of the last); the lift test runs atomically (as fast as possible) and its end state is then
+published at its end time. After the lift test the episode is finished: commands are ignored
+(the hand holds) until the next /grasp/reset.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import threading
+import time
+from dataclasses import dataclass
+
+import numpy as np
+import rclpy
+from rcl_interfaces.msg import (
+    FloatingPointRange,
+    ParameterDescriptor,
+    SetParametersResult,
+)
+from rcl_interfaces.srv import SetParameters
+from rclpy.clock import Clock, ClockType
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock as ClockMsg
+from sensor_msgs.msg import CameraInfo, JointState, PointCloud2
+from std_msgs.msg import String
+from std_srvs.srv import Trigger
+
+from grasp_msgs_py import actions, contract, hand, qos, services
+from grasp_msgs_py import convert as cv
+from grasp_sim_node import key_states, lift, placement
+from grasp_sim_node.sim import GraspSim
+
+NS = 1_000_000_000
+# The trial runner's secured-grasp definition (grasp_learning.trial, grasp_learning.env
+# .secured_contacts): inner contacts on >= 2 of f1, f2, f3, palm, one of them f3 or the palm,
+# and the object's speed relative to the hand below SECURE_SPEED, both held for SECURE_HOLD.
+# (Repeated here so the simulator package does not depend on the learning package; a test
+# checks both agree.)
+SECURE_SPEED = 0.01  # m/s
+SECURE_HOLD = 0.3  # s
+
+
+def secured_contacts(inner_parts: np.ndarray) -> np.ndarray:
+    """(E,) bool from ContactState.inner_parts (E, 4) in hand.GRASP_PARTS order."""
+    f3 = inner_parts[:, hand.GRASP_PARTS.index("f3")]
+    palm = inner_parts[:, hand.GRASP_PARTS.index("palm")]
+    return (inner_parts.sum(1) >= 2) & (f3 | palm)
+
+
+def relative_speed(sim: GraspSim) -> np.ndarray:
+    """Object centre-of-mass speed relative to the (rigidly moving) wrist frame (E,)."""
+    qvel_w = sim.qvel[:, sim.wrist_dadr]
+    wrist_pos = np.asarray(hand.HOME_WRIST) + sim.wrist_q()[:, :3]
+    com = sim.object_com()
+    omega = np.zeros((sim.n_envs, 3))
+    omega[:, 2] = qvel_w[:, 3]
+    v_hand = qvel_w[:, :3] + np.cross(omega, com - wrist_pos)
+    return np.linalg.norm(sim.object_vel()[:, :3] - v_hand, axis=1)
+
+
+def _yaw_quat(yaw: float) -> np.ndarray:
+    return np.array([math.cos(yaw / 2.0), 0.0, 0.0, math.sin(yaw / 2.0)])
+
+
+@dataclass
+class _Command:
+    action: np.ndarray  # (7,) normalised
+    stamp_ns: int  # the cloud it answers
+    received_ns: int  # sim time when it arrived
+
+
+@dataclass
+class _Episode:
+    """Book-keeping of the running episode (times in ns of sim time)."""
+
+    index: int = 0
+    start_ns: int = 0
+    info: dict | None = None
+    finished: bool = False
+    hold_s: float = 0.0
+    secured: bool = False
+    secured_at_ns: int | None = None  # first secured grasp since start / the last disturbance
+    first_secured_ns: int | None = None
+    first_contact_ns: int | None = None
+    disturbed_at_ns: int | None = None
+    disturbances: int = 0
+    outer_contact: bool = False
+    self_collision: bool = False
+    ground: bool = False
+    lift: dict | None = None
+
+
+def _descriptor(description: str, read_only: bool = True, lo: float | None = None,
+                hi: float | None = None) -> ParameterDescriptor:  # fmt: skip
+    d = ParameterDescriptor(description=description, read_only=read_only)
+    if lo is not None:
+        d.floating_point_range = [FloatingPointRange(from_value=lo, to_value=hi, step=0.0)]
+    return d
+
+
+class SimNode(Node):
+    """Owns a GraspSim with one environment; see the module docstring for the interface."""
+
+    def __init__(self, **kwargs) -> None:
+        super().__init__("sim_node", **kwargs)
+        p = self.declare_parameter
+        p("object", "cube", _descriptor(
+            "object of the first episode: a name known to grasp_sim_node.objects or a mesh path"))
+        p("seed", 0, _descriptor(
+            "base seed: episode k without its own seed samples from default_rng([seed, k])"))
+        p("real_time_factor", 1.0, _descriptor(
+            "sim seconds per wall second (0: as fast as possible); a cap in lockstep",
+            read_only=False, lo=0.0, hi=1000.0))
+        p("lockstep", False, _descriptor(
+            "advance one control period per /grasp/step call (or per answering command)"))
+        p("lockstep_on_command", False, _descriptor(
+            "with lockstep: a command answering the latest cloud also advances one period"))
+        p("lockstep_wait_s", 1.0, _descriptor(
+            "lockstep: re-publish the latest frame when no command answers it within this "
+            "(wall s)", read_only=False, lo=0.01, hi=3600.0))
+        p("cloud_rate_hz", contract.CLOUD_RATE_HZ, _descriptor(
+            "camera cloud rate (sim Hz); clouds come at control-period ends, so at most 25",
+            lo=0.1, hi=1000.0))
+        p("joint_state_rate_hz", contract.JOINT_STATE_RATE_HZ, _descriptor(
+            "rate of /joint_states, poses and /clock (sim Hz), rounded to a divisor of the "
+            "control period", lo=1.0, hi=500.0))
+        p("command_timeout_s", 0.5, _descriptor(
+            "watchdog: zero the wrist velocities and hold the fingers when the newest command "
+            "is older than this (sim s)", read_only=False, lo=0.001, hi=3600.0))
+        p("full_frame_clouds", False, _descriptor(
+            "cast every pixel (organised clouds) instead of only the object's image region; "
+            "the object's points are identical either way"))
+        p("stats_period_s", 2.0, _descriptor(
+            "period of ~/stats (wall s)", lo=0.1, hi=3600.0))
+        p("log_throttle_s", 2.0, _descriptor(
+            "the same kind of bad input is logged at most once per this (wall s)",
+            read_only=False, lo=0.0, hi=3600.0))
+        g = lambda n: self.get_parameter(n).value  # noqa: E731
+        self.rtf = float(g("real_time_factor"))
+        self.lockstep = bool(g("lockstep"))
+        self.on_command = bool(g("lockstep_on_command"))
+        self.lockstep_wait = float(g("lockstep_wait_s"))
+        self.command_timeout_ns = int(float(g("command_timeout_s")) * NS)
+        self.full_frame = bool(g("full_frame_clouds"))
+        self.base_seed = int(g("seed"))
+        if self.on_command and not self.lockstep:
+            self.get_logger().warning("lockstep_on_command has no effect without lockstep")
+        self.drops = services.DropLog(self.get_logger().error, float(g("log_throttle_s")))
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+
+        self._lock = threading.RLock()
+        self._cond = threading.Condition(self._lock)
+        self._running = True
+        self._specs: dict = {}
+        self._sims: dict[str, GraspSim] = {}
+        self.sim: GraspSim | None = None
+        self.t_ns = 0
+        self.ep = _Episode()
+        self._cmd: _Command | None = None
+        self._finger_targets: np.ndarray | None = None
+        self._state = "starting"
+        self._last_cloud_ns = -1
+        self._answered = False
+        self._step_requests = 0
+        self._steps_done = 0
+        self._periods = 0
+        self.counts = {"periods": 0, "clouds": 0, "commands": 0, "commands_applied": 0,
+                       "commands_stale_episode": 0, "commands_ignored_finished": 0,
+                       "watchdog_holds": 0, "lockstep_republish": 0, "overruns": 0}  # fmt: skip
+        self._rtf_window = (time.monotonic(), 0)
+
+        t = qos.TOPIC_QOS
+        self.pub_clock = self.create_publisher(ClockMsg, contract.CLOCK, t[contract.CLOCK])
+        self.pub_js = self.create_publisher(JointState, contract.JOINT_STATES,
+                                            t[contract.JOINT_STATES])  # fmt: skip
+        self.pub_palm = self.create_publisher(cv.PoseStamped, contract.PALM_POSE,
+                                              t[contract.PALM_POSE])  # fmt: skip
+        self.pub_obj = self.create_publisher(cv.PoseStamped, contract.OBJECT_POSE,
+                                             t[contract.OBJECT_POSE])  # fmt: skip
+        self.pub_clouds = [self.create_publisher(PointCloud2, n, t[n])
+                           for n in contract.CAMERA_POINTS]  # fmt: skip
+        self.pub_info = [self.create_publisher(CameraInfo, n, t[n]) for n in contract.CAMERA_INFO]
+        self.pub_object_info = self.create_publisher(String, services.OBJECT_INFO,
+                                                     qos.LATCHED_QOS)  # fmt: skip
+        self.pub_contact = self.create_publisher(String, services.CONTACT_STATE, qos.STATE_QOS)
+        self.pub_stats = self.create_publisher(String, services.STATS, qos.STATE_QOS)
+        self.create_subscription(JointState, contract.COMMAND, self._on_command,
+                                 t[contract.COMMAND])  # fmt: skip
+        self.create_service(SetParameters, contract.SRV_RESET, self._srv_reset)
+        self.create_service(SetParameters, contract.SRV_DISTURB, self._srv_disturb)
+        self.create_service(SetParameters, contract.SRV_LIFT_TEST, self._srv_lift)
+        self.create_service(Trigger, contract.SRV_STEP, self._srv_step)
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self.create_timer(float(g("stats_period_s")), self._publish_stats, clock=steady)
+        self._logged_drops = 0
+
+        # the first episode, from the parameters (raises on a bad object: main exits 1)
+        with self._lock:
+            self._reset(services.ResetRequest(object=str(g("object"))))
+        self._build_timing(float(g("cloud_rate_hz")), float(g("joint_state_rate_hz")))
+        self._thread = threading.Thread(target=self._run, name="sim_loop", daemon=True)
+        self._thread.start()
+        mode = ("lockstep on commands" if self.on_command else "lockstep on /grasp/step") \
+            if self.lockstep else f"free-running at real_time_factor {self.rtf:g}"  # fmt: skip
+        self.get_logger().info(
+            f"simulating {self.ep.info['object']['name']}: {mode}, clouds every "
+            f"{self.cloud_every} control period(s), joint states at "
+            f"{1.0 / (self.tick_sub * self.dt):g} Hz, "
+            f"{'full-frame' if self.full_frame else 'ROI'} clouds"
+        )
+
+    # ------------------------------------------------------------------ set-up
+    def _build_timing(self, cloud_rate: float, js_rate: float) -> None:
+        n_sub, dt = self.ctrl_sub, self.dt
+        want = max(1, round(1.0 / (js_rate * dt)))
+        divisors = [d for d in range(1, n_sub + 1) if n_sub % d == 0]
+        self.tick_sub = min(divisors, key=lambda d: abs(d - want))
+        if abs(1.0 / (self.tick_sub * dt) - js_rate) > 1e-6:
+            self.get_logger().warning(
+                f"joint_state_rate_hz {js_rate:g} is not a divisor rate of the control period: "
+                f"using {1.0 / (self.tick_sub * dt):g} Hz"
+            )
+        control_hz = 1.0 / (n_sub * dt)
+        every = max(1, round(control_hz / cloud_rate))
+        if self.lockstep and every != 1:
+            self.get_logger().warning("lockstep: one cloud per control period (cloud_rate_hz "
+                                      f"{cloud_rate:g} ignored)")  # fmt: skip
+            every = 1
+        elif abs(control_hz / every - cloud_rate) > 1e-6:
+            self.get_logger().warning(
+                f"cloud_rate_hz {cloud_rate:g}: clouds come at control-period ends, using "
+                f"{control_hz / every:g} Hz"
+            )
+        self.cloud_every = every
+
+    def _on_set_parameters(self, params) -> SetParametersResult:
+        for prm in params:
+            if prm.name == "real_time_factor":
+                self.rtf = float(prm.value)
+            elif prm.name == "command_timeout_s":
+                self.command_timeout_ns = int(float(prm.value) * NS)
+            elif prm.name == "lockstep_wait_s":
+                self.lockstep_wait = float(prm.value)
+            elif prm.name == "log_throttle_s":
+                self.drops.period = float(prm.value)
+        return SetParametersResult(successful=True)
+
+    def _get_sim(self, name: str) -> GraspSim:
+        """The simulator of object `name` (built once, then reused)."""
+        if name not in self._sims:
+            from grasp_sim_node import objects
+
+            spec = objects.load_object(name)
+            sim = GraspSim([spec], n_envs=1)
+            sim.qfrc = sim.batch.bind("qfrc_actuator")
+            sim.js_qadr = np.concatenate([sim.wrist_qadr, sim.finger_qadr])
+            sim.js_dadr = np.concatenate([sim.wrist_dadr, sim.finger_dadr])
+            self._specs[name] = spec
+            self._sims[name] = sim
+        return self._sims[name]
+
+    # ------------------------------------------------------------------ state changes
+    def _set_state(self, state: str, why: str = "") -> None:
+        if state != self._state:
+            self._state = state
+            text = f"state -> {state}" + (f": {why}" if why else "")
+            # (one call site per severity: rclpy refuses a call site changing its severity)
+            if state in ("stale", "waiting"):
+                self.get_logger().warning(text)
+            else:
+                self.get_logger().info(text)
+
+    # ------------------------------------------------------------------ the loop
+    def _run(self) -> None:
+        try:
+            self._loop()
+        except Exception as e:  # noqa: BLE001 - report, then let main exit non-zero
+            if self._running and rclpy.ok(context=self.context):
+                self.get_logger().fatal(f"simulation loop failed: {type(e).__name__}: {e}")
+                self._failed = e
+                rclpy.try_shutdown(context=self.context)
+
+    def _loop(self) -> None:
+        wall_next = time.monotonic()
+        while self._running:
+            with self._cond:
+                if self.lockstep and not self._wait_for_trigger():
+                    return
+                episode = self.ep.index
+                self._begin_period()
+            if self.lockstep:
+                wall_next = max(wall_next, time.monotonic())
+            ticks = self.ctrl_sub // self.tick_sub
+            for k in range(ticks):
+                with self._cond:
+                    if not self._running:
+                        return
+                    if self.ep.index != episode:  # a reset came in: start a fresh period
+                        break
+                    self.sim.step(self.tick_sub)
+                    self.t_ns += self.tick_sub * self.dt_ns
+                    last = k == ticks - 1
+                    self._publish_tick()
+                    if last:
+                        self._end_period()
+                wall_next = self._pace(wall_next)
+
+    def _pace(self, wall_next: float) -> float:
+        rtf = self.rtf
+        if rtf <= 0.0:
+            return time.monotonic()
+        wall_next += self.tick_sub * self.dt / rtf
+        delay = wall_next - time.monotonic()
+        if delay > 0:
+            time.sleep(delay)
+        elif delay < -0.1:  # far behind: do not try to catch up in a burst
+            self.counts["overruns"] += 1
+            wall_next = time.monotonic()
+        return wall_next
+
+    def _wait_for_trigger(self) -> bool:
+        """Lockstep: block (lock held, released while waiting) until a /grasp/step request or,
+        with lockstep_on_command, a command answering the latest cloud. False when stopping."""
+        waited_since = time.monotonic()
+        while self._running:
+            if self._step_requests > 0:
+                self._step_requests -= 1
+                return True
+            if self.on_command and self._answered:
+                return True
+            remaining = self.lockstep_wait - (time.monotonic() - waited_since)
+            if remaining <= 0.0:
+                if self.on_command:
+                    self.counts["lockstep_republish"] += 1
+                    self._set_state("waiting", "no command answers the latest cloud "
+                                    f"(t = {self.t_ns / NS:.3f} s): re-publishing it")  # fmt: skip
+                    self._publish_tick()
+                    self._publish_clouds()
+                waited_since = time.monotonic()
+                continue
+            self._cond.wait(timeout=remaining)
+        return False
+
+    def _begin_period(self) -> None:
+        """Apply the newest command (or the watchdog's hold) for the coming control period."""
+        self._answered = False
+        if self.ep.finished:
+            return
+        cmd = self._cmd
+        if cmd is None or cmd.stamp_ns < self.ep.start_ns:
+            if self._state not in ("running", "waiting for commands"):
+                self._set_state("waiting for commands")
+            return  # the reset's commands hold the hand still
+        age = self.t_ns - cmd.received_ns
+        if not self.lockstep and age > self.command_timeout_ns:
+            self.counts["watchdog_holds"] += 1
+            self._set_state("stale", f"no command for {age / NS:.2f} s of sim time: wrist "
+                            "stopped, fingers held")  # fmt: skip
+            f = self._finger_targets
+            if f is not None:
+                self.sim.set_command(np.zeros((1, 3)), f[None])
+            return
+        v, f = actions.to_physical(cmd.action)
+        self.sim.set_command(v[None], f[None])
+        self._finger_targets = f
+        self.counts["commands_applied"] += 1
+        self._set_state("running")
+
+    def _end_period(self) -> None:
+        self._periods += 1
+        self.counts["periods"] += 1
+        self._update_contacts(self.ctrl_sub * self.dt)
+        if self._periods % self.cloud_every == 0:
+            self._publish_clouds()
+        self._steps_done += 1
+        self._cond.notify_all()
+
+    # ------------------------------------------------------------------ publishing
+    def _publish_tick(self) -> None:
+        sim, stamp = self.sim, cv.stamp_from_ns(self.t_ns)
+        self.pub_clock.publish(ClockMsg(clock=stamp))
+        eff = sim.qfrc[0, sim.js_dadr]
+        self.pub_js.publish(cv.joint_state_to_msg(
+            hand.ALL_JOINTS, sim.qpos[0, sim.js_qadr], sim.qvel[0, sim.js_dadr], eff, stamp))
+        _, pos = sim.palm_pose()
+        yaw = float(sim.qpos[0, sim.wrist_qadr[3]])
+        self.pub_palm.publish(cv.pose_to_msg(pos[0], _yaw_quat(yaw), contract.WORLD_FRAME, stamp))
+        opos, oquat = sim.object_pose()
+        if np.isfinite(opos).all() and np.isfinite(oquat).all():
+            q = oquat[0] / np.linalg.norm(oquat[0])
+            self.pub_obj.publish(cv.pose_to_msg(opos[0], q, contract.WORLD_FRAME, stamp))
+
+    def _publish_clouds(self) -> None:
+        sim, stamp = self.sim, cv.stamp_from_ns(self.t_ns)
+        clouds = sim.cast(roi=not self.full_frame)
+        for ci, cam in enumerate(sim.rig.cameras):
+            sel = clouds.camera[0] == ci
+            if self.full_frame:  # organised: all pixels in row-major order, NaN where no hit
+                xyz = clouds.xyz[0, sel].astype(np.float32)
+                xyz[~clouds.mask[0, sel]] = np.nan
+                xyz = xyz.reshape(cam.height, cam.width, 3)
+                rgb = clouds.rgb[0, sel].reshape(cam.height, cam.width, 3)
+            else:  # unorganised: the hits of the object's image region
+                keep = sel & clouds.mask[0]
+                xyz, rgb = clouds.xyz[0, keep], clouds.rgb[0, keep]
+            self.pub_clouds[ci].publish(cv.cloud_to_msg(xyz, rgb, contract.WORLD_FRAME, stamp))
+            self.pub_info[ci].publish(cv.camera_info_to_msg(
+                cam.width, cam.height, cam.fx, cam.fy, cam.cx, cam.cy,
+                contract.CAMERA_FRAMES[ci], stamp))  # fmt: skip
+        self._last_cloud_ns = self.t_ns
+        self.counts["clouds"] += 1
+
+    def _update_contacts(self, dt: float) -> None:
+        """Secured-grasp tracking (trial.py's definition) and the per-period contact state."""
+        sim, ep = self.sim, self.ep
+        c = sim.contacts()
+        inner = c.inner_parts[0]
+        sc = bool(secured_contacts(c.inner_parts)[0])
+        rel = float(relative_speed(sim)[0])
+        touching = bool(c.geom_counts[0].sum() > 0)
+        if not ep.finished:
+            if touching and ep.first_contact_ns is None:
+                ep.first_contact_ns = self.t_ns
+                self.get_logger().info(f"first hand-object contact at t = {self._ep_s():.2f} s")
+            ep.outer_contact |= bool(c.outer[0])
+            if bool(c.self_collision[0]) and not ep.self_collision:
+                self.get_logger().warning(f"self-collision at t = {self._ep_s():.2f} s")
+            if bool(c.ground[0]) and not ep.ground:
+                self.get_logger().warning(f"the hand touches the ground at t = "
+                                          f"{self._ep_s():.2f} s")  # fmt: skip
+            ep.self_collision |= bool(c.self_collision[0])
+            ep.ground |= bool(c.ground[0])
+            ok = sc and rel < SECURE_SPEED
+            ep.hold_s = ep.hold_s + dt if ok else 0.0
+            secured = ep.hold_s >= SECURE_HOLD - 1e-9
+            if secured and ep.secured_at_ns is None:
+                ep.secured_at_ns = self.t_ns
+                ep.first_secured_ns = ep.first_secured_ns or self.t_ns
+                self.get_logger().info(f"grasp secured at t = {self._ep_s():.2f} s")
+            elif ep.secured and not secured:
+                self.get_logger().info(f"grasp no longer secured at t = {self._ep_s():.2f} s")
+            ep.secured = secured
+        doc = {
+            "stamp": self.t_ns / NS, "t": self._ep_s(), "episode": ep.index,
+            "inner": dict(zip(hand.GRASP_PARTS, inner.tolist(), strict=True)),
+            "outer": bool(c.outer[0]), "links": int(c.links[0]),
+            "secured_contacts": sc, "relative_speed": rel, "secured": ep.secured,
+            "secured_at": self._rel(ep.secured_at_ns),
+            "disturbed_at": self._rel(ep.disturbed_at_ns),
+            "self_collision": bool(c.self_collision[0]), "ground": bool(c.ground[0]),
+            "finished": ep.finished, "state": self._state,
+        }  # fmt: skip
+        self.pub_contact.publish(String(data=services.to_json(doc)))
+
+    def _ep_s(self) -> float:
+        return (self.t_ns - self.ep.start_ns) / NS
+
+    def _rel(self, ns: int | None) -> float | None:
+        return None if ns is None else (ns - self.ep.start_ns) / NS
+
+    def _publish_stats(self) -> None:
+        now = time.monotonic()
+        t0, s0 = self._rtf_window
+        rtf = (self.t_ns - s0) / NS / max(now - t0, 1e-9)
+        self._rtf_window = (now, self.t_ns)
+        doc = {"node": self.get_name(), "state": self._state, "episode": self.ep.index,
+               "sim_time": self.t_ns / NS, "real_time_factor": rtf, **self.counts,
+               "dropped": dict(self.drops.counts)}  # fmt: skip
+        self.pub_stats.publish(String(data=services.to_json(doc)))
+        total = self.drops.total()
+        if total > self._logged_drops:
+            self.get_logger().warning(f"dropped inputs so far: {dict(self.drops.counts)}")
+            self._logged_drops = total
+
+    # ------------------------------------------------------------------ command input
+    def _on_command(self, msg: JointState) -> None:
+        try:
+            action, stamp = cv.msg_to_command(msg)
+        except (ValueError, TypeError) as e:
+            self.drops.drop("bad_command", f"dropped a command on {contract.COMMAND}: {e}")
+            return
+        with self._cond:
+            self.counts["commands"] += 1
+            ns = cv.stamp_to_ns(stamp)
+            if ns < self.ep.start_ns:
+                self.counts["commands_stale_episode"] += 1  # answers a cloud of the last episode
+                return
+            if self.ep.finished:
+                self.counts["commands_ignored_finished"] += 1
+            self._cmd = _Command(action, ns, self.t_ns)
+            if ns == self._last_cloud_ns:
+                self._answered = True
+                if self._state == "waiting":
+                    self._set_state("running")
+                self._cond.notify_all()
+
+    # ------------------------------------------------------------------ services
+    def _srv_reset(self, request, response):
+        try:
+            args = services.args_from_parameters(request.parameters)
+            req = services.parse_reset(args)
+            with self._cond:
+                info = self._reset(req)
+        except services.RequestError as e:
+            self.get_logger().error(f"/grasp/reset refused: {e}")
+            return services.fill_response(response, False, str(e))
+        except Exception as e:  # noqa: BLE001 - e.g. an object that fails to load
+            self.get_logger().error(f"/grasp/reset failed: {type(e).__name__}: {e}")
+            return services.fill_response(response, False, f"{type(e).__name__}: {e}")
+        return services.fill_response(response, True, info)
+
+    def _reset(self, req: services.ResetRequest) -> dict:
+        """Start episode k + 1 (lock held). Validates everything before changing anything."""
+        name = req.object or (self.ep.info["object"]["name"] if self.ep.info else "cube")
+        sim = self._get_sim(name)  # may raise: nothing has changed yet
+        spec = self._specs[name]
+        index = self.ep.index + 1
+        seed = req.seed if req.seed is not None else None
+        rng = np.random.default_rng(seed if seed is not None else [self.base_seed, index])
+        filter_start = np.zeros(actions.ACTION_SIZE)
+        start: dict = {"initial_state": req.initial_state, "motion": req.motion}
+        if req.initial_state == "normal":
+            if req.x is not None:
+                why = services.clear_of_hand(req.x, req.y, placement.footprint_radius(spec),
+                                             placement.HAND_FOOTPRINT, placement.MIN_DISTANCE)
+                if why:
+                    raise services.RequestError(why)
+            pl = placement.sample_placement(rng, spec, req.motion)
+            xy = np.array([req.x, req.y]) if req.x is not None else pl.xy
+            yaw = req.yaw if req.yaw is not None else pl.yaw
+            vel = None
+            if req.motion != "static":
+                vel = np.asarray(req.velocity) if req.velocity is not None else (
+                    pl.velocity if req.motion == "slide" else pl.carried)  # fmt: skip
+            self.sim = sim
+            sim.reset([0], [0], xy[None], obj_yaw=[yaw],
+                      obj_vel=vel[None] if req.motion == "slide" else None,
+                      carried_vel=vel[None] if req.motion == "carried" else None)  # fmt: skip
+            start.update(x=float(xy[0]), y=float(xy[1]), yaw=float(yaw),
+                         velocity=None if vel is None else vel.tolist())
+            close_steps = 0
+        else:
+            ks = key_states.KEY_STARTS[req.initial_state](rng, spec)
+            self.sim = sim
+            key_states.reset_to(sim, 0, 0, ks)
+            close_steps = ks.close_steps
+            if ks.close_steps:
+                filter_start = actions.to_normalised(np.zeros(3), ks.close_targets)
+            start.update(x=float(ks.obj_xy[0]), y=float(ks.obj_xy[1]), yaw=float(ks.obj_yaw),
+                         velocity=None, wrist=ks.wrist.tolist())
+        self.dt = float(sim.dt)
+        self.dt_ns = int(round(self.dt * NS))
+        self.ctrl_sub = sim.cfg.n_substeps
+        # sim time stays monotonic: the new episode starts one period (+ any closing) later
+        self.t_ns += self.ctrl_sub * self.dt_ns * (1 + close_steps) if self.ep.index else 0
+        self.ep = _Episode(index=index, start_ns=self.t_ns)
+        self._cmd = None
+        self._finger_targets = None
+        self._periods = 0
+        start["seed"] = seed if seed is not None else [self.base_seed, index]
+        info = {
+            "episode": index, "reset_stamp": self.t_ns / NS, "reset_ns": self.t_ns,
+            "object": {"name": spec.name, "rgba": list(spec.rgba), "mass": float(spec.mass),
+                       "source": spec.source, "height": spec.height, "radius": spec.radius},
+            **start, "filter_start": filter_start.tolist(),
+        }  # fmt: skip
+        self.ep.info = info
+        self.pub_object_info.publish(String(data=services.to_json(info)))
+        self._publish_tick()
+        self._update_contacts(0.0)
+        self._publish_clouds()
+        self._answered = False
+        self._set_state("waiting for commands")
+        self.get_logger().info(
+            f"episode {index}: {spec.name} at ({start['x']:.3f}, {start['y']:.3f}) yaw "
+            f"{start['yaw']:.2f}, {req.initial_state}, {req.motion}"
+            + (f" at {np.linalg.norm(start['velocity']):.2f} m/s" if start.get("velocity") else "")
+        )
+        self._cond.notify_all()
+        return info
+
+    def _srv_disturb(self, request, response):
+        try:
+            req = services.parse_disturb(services.args_from_parameters(request.parameters))
+        except services.RequestError as e:
+            self.get_logger().error(f"/grasp/disturb refused: {e}")
+            return services.fill_response(response, False, str(e))
+        with self._cond:
+            sim = self.sim
+            mass = float(sim.model.body_mass[sim.obj_body[sim.active[0]]])
+            out = {**req.as_dict(), "episode": self.ep.index, "stamp": self.t_ns / NS,
+                   "t": self._ep_s(), "mass": mass}  # fmt: skip
+            if req.kind == "push":
+                dv = np.asarray(req.vector)
+                if not req.duration:
+                    sim.push([0], dv[None])
+                else:  # the same velocity change, spread over `duration` as a constant force
+                    force = mass * dv / req.duration
+                    sim.apply_force([0], force[None], req.duration)
+                    out["force"] = force.tolist()
+            elif req.kind == "force":
+                sim.apply_force([0], np.asarray(req.vector)[None], req.duration)
+            else:
+                quat = None if req.quat is None else np.asarray(req.quat)[None]
+                sim.teleport([0], np.asarray(req.position)[None], quat)
+            ep = self.ep
+            ep.disturbances += 1
+            ep.disturbed_at_ns = self.t_ns
+            ep.hold_s, ep.secured, ep.secured_at_ns = 0.0, False, None
+        self.get_logger().info(f"disturbance at t = {out['t']:.2f} s: {req.as_dict()}")
+        return services.fill_response(response, True, out)
+
+    def _srv_lift(self, request, response):
+        try:
+            req = services.parse_lift(services.args_from_parameters(request.parameters))
+        except services.RequestError as e:
+            self.get_logger().error(f"/grasp/lift_test refused: {e}")
+            return services.fill_response(response, False, str(e))
+        with self._cond:
+            ep, sim = self.ep, self.sim
+            if ep.finished:
+                why = (f"the lift test already ran in episode {ep.index}; call "
+                       f"{contract.SRV_RESET} first")  # fmt: skip
+                self.get_logger().error(f"/grasp/lift_test refused: {why}")
+                return services.fill_response(response, False, why)
+            c = sim.contacts()
+            before = {
+                "inner": dict(zip(hand.GRASP_PARTS, c.inner_parts[0].tolist(), strict=True)),
+                "links": int(c.links[0]), "secured": ep.secured,
+                "secured_contacts": bool(secured_contacts(c.inner_parts)[0]),
+            }  # fmt: skip
+            interaction = self._ep_s()
+            ep.finished = True
+            self._set_state("lift test", f"{req.test} at t = {interaction:.2f} s")
+            wall = time.monotonic()
+            res = lift.lift_test(sim, shake=req.test == "shake",
+                                 rng=np.random.default_rng(req.seed))[0]  # fmt: skip
+            wall = time.monotonic() - wall
+            self.t_ns += int(round(lift.DURATION * NS))
+            sa, da = self._rel(ep.secured_at_ns), self._rel(ep.disturbed_at_ns)
+            out = {
+                **res.as_dict(), "test": req.test, "seed": req.seed, "episode": ep.index,
+                "object": ep.info["object"]["name"], "interaction_s": interaction,
+                "before": before, "first_contact_at": self._rel(ep.first_contact_ns),
+                "first_secured_at": self._rel(ep.first_secured_ns), "secured_at": sa,
+                "disturbed_at": da, "disturbances": ep.disturbances,
+                "recovery_time": (sa - da) if (res.success and sa is not None and da is not None
+                                               and sa >= da) else None,
+                "outer_contact": ep.outer_contact, "self_collision": ep.self_collision,
+                "ground": ep.ground, "wall_s": wall,
+            }  # fmt: skip
+            if req.test == "shake":
+                out["shake_forces"] = res.shake_forces
+            ep.lift = out
+            self._publish_tick()
+            self._update_contacts(0.0)
+            self._publish_clouds()
+            self._set_state("finished", f"lift test {'passed' if res.success else 'failed'} "
+                            f"({res.reason}); commands are ignored until {contract.SRV_RESET}")
+            self._cond.notify_all()
+        return services.fill_response(response, True, out)
+
+    def _srv_step(self, request, response):
+        if not self.lockstep:
+            response.success = False
+            response.message = "lockstep is off: the simulator runs freely (set lockstep:=true)"
+            return response
+        with self._cond:
+            target = self._steps_done + 1
+            self._step_requests += 1
+            self._cond.notify_all()
+            deadline = time.monotonic() + 30.0
+            while self._steps_done < target and self._running:
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    break
+                self._cond.wait(timeout=left)
+            ok = self._steps_done >= target
+            response.success = ok
+            response.message = json.dumps({"stamp": self.t_ns / NS, "t": self._ep_s(),
+                                           "episode": self.ep.index}) if ok else "step timed out"
+        return response
+
+    # ------------------------------------------------------------------ shutdown
+    def close(self) -> None:
+        with self._cond:
+            self._running = False
+            self._cond.notify_all()
+        if self._thread.is_alive():
+            self._thread.join(timeout=5.0)
+
+
+def main(args: list[str] | None = None) -> int:
+    rclpy.init(args=args)
+    node = None
+    rc = 0
+    try:
+        node = SimNode()
+        node.context.on_shutdown(node.close)
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except Exception as e:  # noqa: BLE001 - start-up errors: one clear line, exit 1
+        rclpy.logging.get_logger("sim_node").fatal(f"{type(e).__name__}: {e}")
+        rc = 1
+    finally:
+        if node is not None:
+            node.close()
+            if getattr(node, "_failed", None) is not None:
+                rc = 1
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return rc
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,270 @@
+"""Simulator core: hand kinematics and actuation, contacts, cameras, disturbances, lift/shake."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from grasp_msgs_py import hand
+from grasp_sim_node import lift, objects, placement, scene
+from grasp_sim_node.baseline import BaselineController, BaselineParams
+from grasp_sim_node.sim import GraspSim
+
+
+@pytest.fixture(scope="module")
+def cube():
+    return objects.load_object("cube")
+
+
+@pytest.fixture()
+def sim(cube):
+    return GraspSim([cube], n_envs=1)
+
+
+def _close(sim: GraspSim, prox: float, spread: float = 0.0, steps: int = 50) -> None:
+    sim.set_command(np.zeros((sim.n_envs, 3)), np.tile([spread, prox, prox, prox], (sim.n_envs, 1)))
+    for _ in range(steps):
+        sim.step()
+
+
+def test_joint_ranges_and_coupling(sim):
+    sim.reset([0], [0], np.array([[0.45, 0.2]]))  # object far away: the fingers close freely
+    _close(sim, np.radians(60), spread=np.radians(10))
+    q = sim.finger_q()[0]
+    i = hand.FINGER_JOINTS.index
+    for f in hand.FINGERS:
+        prox, dist = q[i(f"{f}_prox")], q[i(f"{f}_dist")]
+        assert prox == pytest.approx(np.radians(60), abs=np.radians(3))
+        assert dist / prox == pytest.approx(hand.COUPLING, rel=0.02)
+    # spread: one motor, fingers 1 and 2 move symmetrically
+    assert q[i("f1_spread")] == pytest.approx(np.radians(10), abs=np.radians(2))
+    assert q[i("f2_spread")] == pytest.approx(q[i("f1_spread")], abs=1e-3)
+    # commands beyond the ranges are clipped and the joint limits hold
+    sim.set_command(np.zeros((1, 3)), np.array([[10.0, 10.0, 10.0, 10.0]]))
+    for _ in range(50):
+        sim.step()
+    q = sim.finger_q()[0]
+    for name, (lo, hi) in hand.JOINT_RANGES.items():
+        assert lo - np.radians(1) <= q[i(name)] <= hi + np.radians(1), name
+
+
+def test_torque_switch_distal_keeps_closing_when_proximal_blocked(sim):
+    # the cube sits between the fingers just in front of the palm: the proximal links touch its
+    # sides almost at once, and the distal links keep closing round it.
+    sim.reset([0], [0], np.array([[0.06, 0.0]]), wrist=np.array([[0.0, 0.0, 0.0, 0.0]]))
+    _close(sim, hand.PROX_RANGE[1], steps=40)
+    q = sim.finger_q()[0]
+    i = hand.FINGER_JOINTS.index
+    assert q[i("f3_prox")] < np.radians(115)  # stopped by the cube, far from its 140 deg limit
+    assert q[i("f3_dist")] > np.radians(40)  # the distal link closed on regardless
+    assert q[i("f3_dist")] / q[i("f3_prox")] > 1.15 * hand.COUPLING
+
+
+def test_torques_are_readable_and_limited(sim):
+    sim.reset([0], [0], np.array([[0.06, 0.0]]))
+    _close(sim, hand.PROX_RANGE[1], steps=30)
+    tau = sim.finger_tau()[0]
+    assert np.all(np.abs(tau) <= hand.TAU_MAX + 1e-9)
+    assert tau[3] > 0.5 * hand.TAU_MAX[3]  # finger 3 squeezes the cube
+
+
+def test_inner_and_outer_contact_labels(sim, cube):
+    h = cube.box_half[0]
+    # against the palm's grasping surface
+    sim.reset([0], [0], np.array([[h - 0.001, 0.0]]))
+    sim.step(1)
+    c = sim.contacts()
+    assert c.inner_parts[0, hand.GRASP_PARTS.index("palm")] and not c.outer[0]
+    # against the back of finger 3's proximal link, pointing forward (its outer side faces +y)
+    y = hand.A1 + hand.LINK_THICKNESS / 2 + h - 0.001
+    q = np.zeros((1, 8))
+    q[0, hand.FINGER_JOINTS.index("f3_prox")] = np.pi / 2
+    sim.reset([0], [0], np.array([[hand.KNUCKLE_X + 0.05, y]]), finger_q=q)
+    sim.step(1)
+    c = sim.contacts()
+    assert c.outer[0] and not c.inner_parts[0].any()
+    names = [g.name for g in scene.HAND_GEOMS]
+    assert c.geom_counts[0, names.index("f3_prox_out")] > 0
+
+
+def test_slide_distance_matches_friction(sim):
+    v0 = 1.0
+    sim.reset([0], [0], np.array([[0.3, -0.2]]), obj_vel=np.array([[0.0, v0]]))
+    start = sim.object_pose()[0][0].copy()
+    for _ in range(40):
+        sim.step()
+    moved = np.linalg.norm(sim.object_pose()[0][0, :2] - start[:2])
+    expected = v0**2 / (2 * 0.8 * 9.81)
+    assert moved == pytest.approx(expected, rel=0.15)
+    assert np.linalg.norm(sim.object_vel()[0, :3]) < 1e-2
+
+
+def test_carried_object_keeps_speed_until_contact(sim):
+    v = np.array([[-0.15, 0.0]])  # towards the palm
+    sim.reset([0], [0], np.array([[0.4, 0.0]]), carried_vel=v)
+    xy, touched_at = [], None
+    for k in range(90):
+        sim.step()
+        if sim.contacts().geom_counts.sum() > 0 and touched_at is None:
+            touched_at = k
+        xy.append(sim.object_com()[0, :2].copy())
+    assert touched_at is not None and touched_at > 30
+    # mean speed over 0.4 s windows while carried (contacts make the instant speed jitter)
+    xy = np.array(xy[5:touched_at])
+    window = np.linalg.norm(xy[10:] - xy[:-10], axis=1) / (10 * sim.control_dt)
+    assert np.all(np.abs(window - 0.15) < 0.015), window
+    assert not sim.dist.drive_on[0]  # let go at the first contact
+
+
+def test_disturbances(sim):
+    sim.reset([0], [0], np.array([[0.3, 0.0]]))
+    sim.push([0], np.array([[0.0, 0.5, 0.0]]))
+    assert sim.object_vel()[0, 1] == pytest.approx(0.5)
+    sim.reset([0], [0], np.array([[0.3, 0.0]]))
+    sim.apply_force([0], np.array([[0.0, 0.0, 3.0]]), duration=0.1)  # > weight: it lifts
+    sim.step(25)
+    assert sim.object_pose()[0][0, 2] > 0.001
+    assert sim.dist.remaining[0] == 25
+    sim.step(50)
+    assert sim.dist.remaining[0] == 0 and not sim.dist.force.any()
+    sim.teleport([0], np.array([[0.2, 0.1, 0.0]]))
+    assert sim.object_pose()[0][0, :2] == pytest.approx([0.2, 0.1])
+
+
+def test_shake_force_is_12N_redrawn_every_0_3s(sim):
+    sim.reset([0], [0], np.array([[0.3, 0.0]]))
+    res = lift.lift_test(sim, shake=True, rng=np.random.default_rng(3))[0]
+    f = np.array(res.shake_forces)
+    assert np.allclose(np.linalg.norm(f, axis=1), 12.0)
+    t = np.array(res.shake_times)
+    assert np.allclose(np.diff(t), 0.3)
+    assert t[0] == pytest.approx(1.5)  # once the hand is at the top
+    assert len(np.unique(f.round(6), axis=0)) == len(f)
+    assert not res.success and res.reason == "dropped"  # nothing was held
+
+
+def _baseline_episode(sim: GraspSim, params: BaselineParams, steps: int = 200) -> None:
+    """The scripted baseline on ground-truth segmentation (geom ids) of the camera clouds."""
+    ctl = BaselineController(sim.n_envs, params)
+    body = sim.obj_body[sim.active]
+    for _ in range(steps):
+        cl = sim.cast()
+        mask = sim.model.geom_bodyid[np.maximum(cl.geom, 0)] == body[:, None]
+        mask &= cl.mask
+        r, p = sim.palm_pose()
+        pts = np.einsum("eji,emj->emi", r, cl.xyz - p[:, None])
+        kp, _ = hand.keypoints_palm(sim.finger_q())
+        dd = np.linalg.norm(kp[:, :, None] - pts[:, None], axis=-1)
+        dd = np.where(mask[:, None], dd, np.inf).min((1, 2))
+        n = np.maximum(mask.sum(1), 1)
+        centroid = (pts * mask[..., None]).sum(1) / n[:, None]
+        v, f = ctl.act(centroid, mask.any(1), dd, sim.finger_q())
+        sim.set_command(v, f)
+        sim.step()
+
+
+def test_baseline_grasps_cube_and_passes_lift(sim):
+    sim.reset([0], [0], np.array([[0.3, 0.05]]), obj_yaw=[0.2])
+    _baseline_episode(sim, BaselineParams(threshold=0.03, torque=1.6))
+    res = lift.lift_test(sim)[0]
+    assert res.success, res
+    assert res.clearance > 0.1
+
+
+def test_camera_points_lie_on_true_surface(sim, cube):
+    sim.reset([0], [0], np.array([[0.3, 0.1]]), obj_yaw=[0.5])
+    cl = sim.cast()
+    obj = sim.model.geom_bodyid[np.maximum(cl.geom[0], 0)] == sim.obj_body[0]
+    obj &= cl.mask[0]
+    pts = cl.xyz[0, obj]
+    assert len(pts) > 100
+    pos, quat = sim.object_pose()
+    w, x, y, z = quat[0]
+    r = np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+                  [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+                  [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])  # fmt: skip
+    local = (pts - pos[0]) @ r - np.array([0, 0, cube.box_half[2]])
+    err = np.abs(np.abs(local).max(axis=1) - cube.box_half[0])
+    assert err.max() < 1e-3
+    # colours: every object point carries the object's own colour
+    assert np.all(cl.rgb[0, obj] == sim.obj_rgb[0])
+
+
+def test_roi_cast_equals_full_frame_for_object_points(cube):
+    sim = GraspSim([cube, cube], n_envs=3)
+    rng = np.random.default_rng(0)
+    xy = np.array([placement.sample_placement(rng, cube).xy for _ in range(3)])
+    sim.reset(np.arange(3), np.array([0, 1, 1]), xy, obj_yaw=rng.uniform(0, 6, 3))
+    roi, full = sim.cast(roi=True), sim.cast(roi=False)
+    for e in range(3):
+        body = sim.obj_body[sim.active[e]]
+        key = []
+        for c in (roi, full):
+            sel = c.mask[e] & (sim.model.geom_bodyid[np.maximum(c.geom[e], 0)] == body)
+            order = np.lexsort((c.pixel[e, sel], c.camera[e, sel]))
+            key.append(c.xyz[e, sel][order])
+        assert len(key[0]) > 50
+        np.testing.assert_array_equal(key[0], key[1])
+    assert roi.mask.shape[1] < full.mask.shape[1] / 4
+
+
+def test_same_seed_same_trajectory(cube):
+    def run() -> np.ndarray:
+        sim = GraspSim([cube], n_envs=2)
+        rng = np.random.default_rng(7)
+        xy = np.array([placement.sample_placement(rng, cube).xy for _ in range(2)])
+        sim.reset(np.arange(2), np.zeros(2, int), xy)
+        for _ in range(30):
+            sim.set_command(rng.uniform(-0.3, 0.3, (2, 3)), rng.uniform(0, 1.5, (2, 4)))
+            sim.step()
+        return sim.qpos.copy()
+
+    np.testing.assert_array_equal(run(), run())
+
+
+def test_batched_equals_single(cube):
+    rng = np.random.default_rng(11)
+    xy = np.array([placement.sample_placement(rng, cube).xy for _ in range(3)])
+    cmds = [(rng.uniform(-0.3, 0.3, (3, 3)), rng.uniform(0, 1.5, (3, 4))) for _ in range(20)]
+    batched = GraspSim([cube], n_envs=3)
+    batched.reset(np.arange(3), np.zeros(3, int), xy)
+    for v, f in cmds:
+        batched.set_command(v, f)
+        batched.step()
+    for e in range(3):
+        single = GraspSim([cube], n_envs=1)
+        single.reset([0], [0], xy[e : e + 1])
+        for v, f in cmds:
+            single.set_command(v[e : e + 1], f[e : e + 1])
+            single.step()
+        np.testing.assert_array_equal(single.qpos[0], batched.qpos[e])
+
+
+def test_placement_is_in_the_area_and_clear_of_the_hand(cube):
+    rng = np.random.default_rng(0)
+    r = placement.footprint_radius(cube)
+    for _ in range(200):
+        p = placement.sample_placement(rng, cube)
+        assert placement.AREA_X[0] <= p.xy[0] <= placement.AREA_X[1]
+        assert placement.AREA_Y[0] <= p.xy[1] <= placement.AREA_Y[1]
+        assert np.linalg.norm(p.xy) - r >= placement.MIN_DISTANCE
+    with pytest.raises(ValueError, match="motion"):
+        placement.sample_placement(rng, cube, motion="flying")
+
+
+def test_keypoint_sites_match_numpy_kinematics(sim):
+    import mujoco
+
+    rng = np.random.default_rng(2)
+    q = np.array(
+        [rng.uniform(lo, hi) for lo, hi in (hand.JOINT_RANGES[j] for j in hand.FINGER_JOINTS)]
+    )
+    q[hand.FINGER_JOINTS.index("f2_spread")] = q[hand.FINGER_JOINTS.index("f1_spread")]
+    wrist = np.array([0.1, -0.05, 0.0, 0.7])
+    sim.reset([0], [0], np.array([[0.45, 0.2]]), finger_q=q[None], wrist=wrist[None])
+    d = sim.get_data(0)
+    mujoco.mj_kinematics(sim.model, d)
+    sites = np.array([d.site(n).xpos for n in hand.KEYPOINT_NAMES])
+    kp, _ = hand.keypoints_world(q, wrist)
+    np.testing.assert_allclose(sites, kp, atol=1e-9)
+    np.testing.assert_allclose(d.site("palm").xpos, hand.palm_pose_world(wrist)[1], atol=1e-9)
