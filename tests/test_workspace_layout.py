@@ -31,10 +31,10 @@ SIBLINGS = {
 }
 CONSOLE_SCRIPTS = {
     "grasp_msgs_py": ["grasp_topic", "grasp_launch"],
-    "grasp_sim_node": ["sim_node", "render_scene", "baseline_search"],
+    "grasp_sim_node": ["sim_node", "render_scene"],
     "grasp_perception_node": ["perception_node"],
     "grasp_policy_node": ["policy_node", "inject_disturbance"],
-    "grasp_learning": ["grasp_train", "grasp_eval", "grasp_plot"],
+    "grasp_learning": ["grasp_train", "grasp_eval", "grasp_plot", "baseline_search"],
 }
 PACKAGES = list(SIBLINGS)
 

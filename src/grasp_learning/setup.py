@@ -40,6 +40,7 @@ setup(
             "grasp_train = grasp_learning.train:main",
             "grasp_eval = grasp_learning.evaluate:main",
             "grasp_plot = grasp_learning.plot:main",
+            "baseline_search = grasp_learning.baseline_search:main",
         ],
     },
 )

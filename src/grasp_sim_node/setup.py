@@ -41,7 +41,6 @@ setup(
         'console_scripts': [
             'sim_node = grasp_sim_node.sim_node:main',
             'render_scene = grasp_sim_node.render:main',
-            'baseline_search = grasp_sim_node.baseline_search:main',
         ],
     },
 )

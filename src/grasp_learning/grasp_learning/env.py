@@ -96,12 +96,20 @@ class GraspVecEnv:
         cfg = self.cfg
         obj = forced.get("obj", int(rng.integers(len(self.specs))))
         u = rng.uniform()
-        kind = "close_fingers" if u < cfg.p_close_fingers else (
-            "shallow_grasp" if u < cfg.p_close_fingers + cfg.p_shallow_grasp else "normal")  # fmt: skip
+        if u < cfg.p_close_fingers:
+            kind = "close_fingers"
+        elif u < cfg.p_close_fingers + cfg.p_shallow_grasp:
+            kind = "shallow_grasp"
+        else:
+            kind = "normal"
         kind = forced.get("kind", kind)
         u = rng.uniform()
-        motion = "slide" if u < cfg.p_slide else ("carried" if u < cfg.p_slide + cfg.p_carried
-                                                  else "static")  # fmt: skip
+        if u < cfg.p_slide:
+            motion = "slide"
+        elif u < cfg.p_slide + cfg.p_carried:
+            motion = "carried"
+        else:
+            motion = "static"
         motion = forced.get("motion", motion)
         spec = self.specs[obj]
         args: dict = {}

@@ -13,9 +13,10 @@ from pathlib import Path
 
 import numpy as np
 import torch
+from safetensors.torch import save_file
+
 from grasp_msgs_py import obs_layout
 from grasp_policy_node.policy import CARD, WEIGHTS, LearnedPolicy
-from safetensors.torch import save_file
 
 
 def actor_tensors(model, obs_mean: np.ndarray, obs_var: np.ndarray) -> dict[str, torch.Tensor]:

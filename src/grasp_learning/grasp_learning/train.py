@@ -177,11 +177,10 @@ def load_checkpoint(path: Path, model, venv) -> dict:
 # ----------------------------------------------------------------------------- evaluation
 def evaluate(model, venv, cfg: TrainConfig, out_dir: Path, card: dict) -> dict:
     """Lift success of the current policy on the training objects (static, noise-free)."""
-    from grasp_sim_node import objects as objmod
-
     from grasp_learning import trial
     from grasp_learning.export import export_policy
     from grasp_policy_node.policy import LearnedPolicy
+    from grasp_sim_node import objects as objmod
 
     export_policy(model, venv.obs_rms.mean, venv.obs_rms.var, out_dir, card)
     policy = LearnedPolicy(out_dir)

@@ -11,8 +11,8 @@ Definitions:
   0.3 s; its time is the end of that 0.3 s window;
 - recovery time: from the failure event (the push of the reactive task, or the start of a
   key-initial-state trial) to the first secured grasp after it, in trials whose lift succeeds;
-- collision while reopening: any outer-surface (finger back, knuckle, palm back) hand-object
-  contact during the interaction.
+- collision while reopening: any outer-surface (the back of a finger link, or of the palm)
+  hand-object contact during the interaction.
 A self-collision or hand-ground contact ends a trial's interaction early (as in training):
 that simulation then holds its last command until the batch's lift starts.
 """
@@ -24,12 +24,12 @@ from dataclasses import asdict, dataclass
 from typing import Protocol
 
 import numpy as np
-from grasp_msgs_py import hand
-from grasp_sim_node import lift
-from grasp_sim_node.object_spec import ObjectSpec
 
 from grasp_learning.config import EnvConfig, default_config
 from grasp_learning.env import GraspVecEnv, secured_contacts
+from grasp_msgs_py import hand
+from grasp_sim_node import lift
+from grasp_sim_node.object_spec import ObjectSpec
 
 TASKS = ("static", "slide", "carried", "reactive", "close_fingers", "shallow_grasp")
 SECURE_SPEED = 0.01  # m/s
@@ -70,6 +70,40 @@ class TrialResult:
 
     def as_dict(self) -> dict:
         return asdict(self)
+
+
+class GraspTracker:
+    """Secured-grasp timing and failure bookkeeping of E trials (the definitions above)."""
+
+    def __init__(self, n: int, dt: float, failure_at_start: bool = False,
+                 needs_failure: bool = False):  # fmt: skip
+        self.dt = dt
+        self.hold = np.zeros(n)
+        self.secured_at = np.full(n, np.nan)
+        self.failure_at = np.full(n, 0.0 if failure_at_start else np.nan)
+        self.needs_failure = needs_failure  # count only grasps after a failure event
+        self.outer = np.zeros(n, bool)
+
+    def update(self, t: float, secure_now: np.ndarray, outer: np.ndarray) -> None:
+        """One control step ending at time t: the condition now, outer contacts now."""
+        self.outer |= outer
+        self.hold = np.where(secure_now, self.hold + self.dt, 0.0)
+        new = (self.hold >= SECURE_HOLD - 1e-9) & np.isnan(self.secured_at)
+        if self.needs_failure:
+            new &= np.isfinite(self.failure_at)
+        self.secured_at[new] = t
+
+    def failure(self, env: int, t: float) -> None:
+        """A failure event (the push): earlier grasps no longer count."""
+        self.failure_at[env] = t
+        self.hold[env] = 0.0
+        self.secured_at[env] = np.nan
+
+    def recovery_time(self, env: int, lifted: bool) -> float | None:
+        fa, sa = self.failure_at[env], self.secured_at[env]
+        if not lifted or np.isnan(fa) or np.isnan(sa):
+            return None
+        return float(sa - fa)
 
 
 def _relative_speed(env: GraspVecEnv) -> np.ndarray:
@@ -127,14 +161,10 @@ def run_trials(
     active = np.ones(n, bool)
     ended: list[str | None] = [None] * n
     interaction = np.full(n, cfg.max_steps * dt)
-    failure_at = np.full(n, np.nan)
-    if task in ("close_fingers", "shallow_grasp"):
-        failure_at[:] = 0.0
+    track = GraspTracker(n, dt, failure_at_start=task in ("close_fingers", "shallow_grasp"),
+                         needs_failure=task == "reactive")  # fmt: skip
     pushed = np.zeros(n, bool)
     push_rng = [np.random.default_rng([s, 1]) for s in seeds]
-    hold = np.zeros(n)
-    secured_at = np.full(n, np.nan)
-    outer = np.zeros(n, bool)
     held_action = np.zeros((n, 7))
     for k in range(cfg.max_steps):
         act = np.asarray(policy(obs), dtype=float)
@@ -142,22 +172,15 @@ def run_trials(
         held_action[active] = act[active]
         obs, _, term, _, _, c = env.advance(act)
         t = (k + 1) * dt
-        outer |= c.outer & active
         ok = secured_contacts(c) & (_relative_speed(env) < SECURE_SPEED) & active
-        hold = np.where(ok, hold + dt, 0.0)
-        new = (hold >= SECURE_HOLD - 1e-9) & np.isnan(secured_at)
-        if task == "reactive":
-            new &= pushed
-        secured_at[new] = t
+        track.update(t, ok, c.outer & active)
         if task == "reactive" and (~pushed & active).any():
             near = _hand_object_distance(env) < REACTIVE_DISTANCE
             for e in np.flatnonzero(near & ~pushed & active):
                 ang = push_rng[e].uniform(0, 2 * np.pi)
                 env.sim.push([e], np.array([[np.cos(ang), np.sin(ang), 0.0]]) * REACTIVE_SPEED)
                 pushed[e] = True
-                failure_at[e] = t
-                hold[e] = 0.0
-                secured_at[e] = np.nan
+                track.failure(e, t)
         for e in np.flatnonzero(term & active):
             active[e] = False
             ended[e] = "self_collision" if c.self_collision[e] else "ground"
@@ -167,15 +190,15 @@ def run_trials(
     res = lift.lift_test(env.sim, shake=(test == "shake"), rng=np.random.default_rng(seeds[0]))
     out = []
     for e, (i, s, r) in enumerate(zip(indices, seeds, res, strict=True)):
-        fa = None if np.isnan(failure_at[e]) else float(failure_at[e])
-        sa = None if np.isnan(secured_at[e]) else float(secured_at[e])
-        rec = sa - fa if (r.success and fa is not None and sa is not None) else None
+        fa = None if np.isnan(track.failure_at[e]) else float(track.failure_at[e])
+        sa = None if np.isnan(track.secured_at[e]) else float(track.secured_at[e])
+        rec = track.recovery_time(e, r.success)
         out.append(
             TrialResult(
                 obj=spec.name, task=task, index=i, seed=s, noise=noise, test=test,
                 success=r.success, reason=r.reason, time_held=r.time_held,
                 clearance=r.clearance, secured_at=sa, failure_at=fa, recovery_time=rec,
-                outer_contact=bool(outer[e]), ended_early=ended[e],
+                outer_contact=bool(track.outer[e]), ended_early=ended[e],
                 interaction_s=float(interaction[e]),
             )
         )  # fmt: skip

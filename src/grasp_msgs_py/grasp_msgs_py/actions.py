@@ -23,10 +23,10 @@ ACTION_SIZE = len(ACTION_NAMES)
 class ActionScale:
     v: float = 0.35  # m/s at |a| = 1 (the physical limit is hand.WRIST_VMAX)
     w: float = 1.5  # rad/s at |a| = 1 (the physical limit is hand.WRIST_WMAX)
-    # rad at a = 1. With the palm facing sideways at 6 cm, spreading swings finger 2 down by
-    # A1 sin(spread): beyond ~0.5 rad it hits the ground (an early termination), so the action
-    # covers 0-0.5 rad of the joint's 0-pi range.
-    spread_max: float = 0.5
+    # rad at a = 1. With the palm facing sideways at 6 cm, spreading swings finger 2's knuckle
+    # down by A1 sin(spread): beyond ~0.4 rad it touches the ground (an early termination), so
+    # the action covers 0-0.3 rad of the joint's 0-pi range.
+    spread_max: float = 0.3
     prox_max: float = hand.PROX_RANGE[1]  # rad at a = 1
 
 

@@ -347,8 +347,10 @@ class StackClient:
             self.events = [Event(0.0, _describe_start(out))]
             self._touched = False
             self.min_d = math.inf
-            self.contact = None
-        self.wait_for(lambda c: c.get("episode") == out["episode"], 30.0)
+        # the contact state of the reset instant (published before the answer) may be here
+        # already: wait for it by its episode number
+        if self.wait_for(lambda c: c.get("episode") == out["episode"], 30.0) is None:
+            raise StackError(f"no {services.CONTACT_STATE} of episode {out['episode']}")
         return out
 
     def disturb(self, **args: Any) -> dict:

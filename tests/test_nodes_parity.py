@@ -1,0 +1,126 @@
+"""The node stack and the offline environment see the same thing: sim_node + perception_node as
+separate processes (lockstep on commands) against grasp_learning.env.GraspEnv, from the same
+reset, with the same actions; the observations must agree to float32 precision.
+
+The test plays the policy: it computes the scripted baseline's action from the *environment's*
+observation, steps the environment with it, and sends the same action through the ActionFilter
+(the policy node's job; the environment filters internally) to the simulator node as the command
+answering the latest cloud.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from grasp_msgs_py import contract, obs_layout, qos
+from grasp_msgs_py import convert as cv
+from grasp_msgs_py.launcher import StackClient, start_node, stop_children
+
+DOMAIN_ID = 84
+REPO = Path(__file__).resolve().parents[1]
+PARAMS = REPO / "config" / "stack.yaml"
+START = {"x": 0.3, "y": 0.05, "yaw": 0.2}
+STEPS = 60  # 2.4 s: approach, first contacts, closing
+S = obs_layout.SLICES
+
+
+@pytest.fixture(scope="module")
+def nodes():
+    with pytest.MonkeyPatch.context() as mp:
+        for k, v in contract.ros_env(DOMAIN_ID).items():
+            if k.startswith("ROS_"):
+                mp.setenv(k, v)
+        children = [
+            start_node("sim_node", DOMAIN_ID, PARAMS, ["real_time_factor:=0.0"], keep=None),
+            start_node("perception_node", DOMAIN_ID, PARAMS, keep=None),
+        ]
+        client = StackClient(domain_id=DOMAIN_ID, name="parity_test")
+        try:
+            names = ("sim_node", "perception_node")
+
+            def alive() -> None:
+                for c in children:
+                    assert c.returncode is None, "\n".join(c.tail)
+
+            deadline = time.monotonic() + 60
+            while not set(names) <= set(client.node.get_node_names()):
+                alive()
+                assert time.monotonic() < deadline, "nodes did not come up"
+                time.sleep(0.1)
+            yield client, children
+        finally:
+            client.close()
+            stop_children(children, 5.0, print)
+    for c in children:
+        assert c.returncode == 0, f"{c.label} exited with {c.returncode}:\n" + "\n".join(c.tail)
+
+
+def test_stack_observation_equals_offline_env(nodes) -> None:
+    from sensor_msgs.msg import JointState
+
+    from grasp_learning.config import default_config
+    from grasp_learning.env import GraspEnv
+    from grasp_policy_node.action_filter import ActionFilter
+    from grasp_policy_node.scripted import ScriptedPolicy
+    from grasp_sim_node import objects
+    from grasp_sim_node.baseline import BaselineParams
+    from grasp_sim_node.placement import Placement
+
+    client, children = nodes
+    got: dict[int, np.ndarray] = {}
+    cond = threading.Condition()
+
+    def on_obs(msg: JointState) -> None:
+        vec, stamp, _ = cv.msg_to_obs(msg, obs_layout.SIZE, obs_layout.VERSION)
+        with cond:
+            got[cv.stamp_to_ns(stamp)] = vec
+            cond.notify_all()
+
+    client.node.create_subscription(JointState, contract.OBSERVATION, on_obs, qos.OBSERVATION_QOS)
+    cmd_pub = client.node.create_publisher(JointState, contract.COMMAND, qos.COMMAND_QOS)
+    deadline = time.monotonic() + 20
+    while client.node.count_subscribers(contract.COMMAND) < 1 or \
+            client.node.count_publishers(contract.OBSERVATION) < 1:  # fmt: skip
+        assert time.monotonic() < deadline, "no command subscriber / observation publisher"
+        time.sleep(0.05)
+
+    cfg = default_config()
+    cfg.noise_sigma = 0.0
+    env = GraspEnv(cfg, objects=[objects.load_object("cube")])
+    obs_env, _ = env.reset(options={
+        "obj": 0, "kind": "normal", "motion": "static",
+        "placement": Placement(xy=np.array([START["x"], START["y"]]), yaw=START["yaw"]),
+    })  # fmt: skip
+    info = client.reset(object="cube", motion="static", **START)
+    stamp_ns = info["reset_ns"]
+    policy = ScriptedPolicy(1, BaselineParams(threshold=0.01))
+    filt = ActionFilter(1, cfg.action_cutoff_hz)
+    worst = np.zeros(obs_layout.SIZE)
+
+    for k in range(STEPS + 1):
+        with cond:
+            ok = cond.wait_for(lambda: stamp_ns in got, timeout=20.0)
+        assert ok, f"no observation for the cloud at {stamp_ns / 1e9:.3f} s (step {k}):\n" + \
+            "\n".join(list(children[1].tail)[-10:])  # fmt: skip
+        diff = np.abs(got[stamp_ns].astype(np.float64) - obs_env.astype(np.float64))
+        worst = np.maximum(worst, diff)
+        if k == STEPS:
+            break
+        action = policy(obs_env[None].astype(np.float64))
+        obs_env, *_ = env.step(action[0])
+        cmd_pub.publish(cv.command_to_msg(np.clip(filt(action)[0], -1, 1),
+                                          cv.stamp_from_ns(stamp_ns)))  # fmt: skip
+        stamp_ns += 40_000_000  # one control period
+
+    by_field = {f.name: float(worst[S[f.name]].max()) for f in obs_layout.FIELDS}
+    print("largest |stack - env| per field:", by_field)
+    assert got, "no observations"
+    # the episode really did something: the hand moved and touched the object
+    assert float(np.abs(obs_env[S["q"]]).max()) > 0.1, "the fingers never closed"
+    # float32 transport of the clouds (the PointCloud2 format) is the only difference
+    assert max(by_field.values()) < 1e-5, by_field

@@ -1,0 +1,133 @@
+"""Each reward term (paper Eq. 2-6) on hand-built configurations with known answers."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from grasp_learning import reward
+from grasp_learning.config import PAPER_REWARD_SCALES, EnvConfig
+from grasp_msgs_py import hand
+
+K = hand.N_KEYPOINTS
+
+
+def inputs(e: int = 1, **over) -> reward.RewardInputs:
+    rng = np.random.default_rng(0)
+    base = dict(
+        d=np.full((e, K), 0.1),
+        v=np.tile([1.0, 0.0, 0.0], (e, K, 1)),
+        normals=np.tile([1.0, 0.0, 0.0], (e, K, 1)),
+        keypoints=rng.uniform(-0.05, 0.05, (e, K, 3)),
+        dense=rng.uniform(-0.01, 0.01, (e, 50, 3)),
+        dense_mask=np.ones((e, 50), bool),
+        tau=np.zeros((e, 4)),
+        motor_qdot=np.zeros((e, 4)),
+        finger_contact=np.zeros((e, 3), bool),
+        object_vel=np.zeros((e, 3)),
+        secured_contacts=np.zeros(e, bool),
+        self_collision=np.zeros(e, bool),
+    )
+    base.update(over)
+    return reward.RewardInputs(**base)
+
+
+def cube_keypoints(half: float = 0.05) -> np.ndarray:
+    corners = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)]) * half
+    mids = np.array([[0, 0, 1], [0, 0, -1], [0, 1, 0], [0, -1, 0], [1, 0, 0], [-1, 0, 0],
+                     [0.5, 0.5, 1], [-0.5, -0.5, -1]]) * half  # fmt: skip
+    return np.concatenate([corners, mids])[None]
+
+
+def test_r1_reach_is_exp_of_minus_summed_distances():
+    d = np.linspace(0.0, 0.03, K)[None]
+    t = reward.reward_terms(inputs(d=d))
+    assert t["reach"][0] == pytest.approx(np.exp(-d.sum()))
+    assert reward.reward_terms(inputs(d=np.zeros((1, K))))["reach"][0] == pytest.approx(1.0)
+
+
+def test_r2_align_is_one_for_aligned_and_minus_one_for_opposed():
+    assert reward.reward_terms(inputs())["align"][0] == pytest.approx(1.0)
+    opposed = np.tile([-1.0, 0.0, 0.0], (1, K, 1))
+    assert reward.reward_terms(inputs(v=opposed))["align"][0] == pytest.approx(-1.0)
+    half = np.tile([1.0, 0.0, 0.0], (1, K, 1))
+    half[0, K // 2 :] = [0.0, 1.0, 0.0]
+    assert reward.reward_terms(inputs(v=half))["align"][0] == pytest.approx(0.5)
+
+
+def test_r3_enclose_inside_and_outside_the_hull():
+    kp = cube_keypoints()
+    inside = np.random.default_rng(1).uniform(-0.04, 0.04, (1, 100, 3))
+    outside = inside + np.array([0.2, 0.0, 0.0])
+    mask = np.ones((1, 100), bool)
+    assert reward.reward_terms(inputs(keypoints=kp, dense=inside, dense_mask=mask))[
+        "enclose"][0] == pytest.approx(1.0)  # fmt: skip
+    assert reward.reward_terms(inputs(keypoints=kp, dense=outside, dense_mask=mask))[
+        "enclose"][0] == pytest.approx(0.0)  # fmt: skip
+    both = np.concatenate([inside[:, :30], outside[:, :70]], axis=1)
+    assert reward.reward_terms(inputs(keypoints=kp, dense=both, dense_mask=mask))[
+        "enclose"][0] == pytest.approx(0.3)  # fmt: skip
+    # padding rows are ignored; no object point at all gives 0
+    mask2 = mask.copy()
+    mask2[0, 30:] = False
+    assert reward.reward_terms(inputs(keypoints=kp, dense=both, dense_mask=mask2))[
+        "enclose"][0] == pytest.approx(1.0)  # fmt: skip
+    empty = np.zeros((1, 100), bool)
+    assert reward.reward_terms(inputs(keypoints=kp, dense=both, dense_mask=empty))[
+        "enclose"][0] == 0.0  # fmt: skip
+
+
+def test_r3_coplanar_keypoints_do_not_crash():
+    kp = cube_keypoints()
+    kp[..., 2] = 0.0  # an open, flat hand
+    t = reward.reward_terms(inputs(keypoints=kp))
+    assert 0.0 <= t["enclose"][0] <= 1.0
+
+
+def test_r4_contact_counts_only_touching_fingers_and_closing_torque():
+    tau = np.array([[0.0, *hand.TAU_MAX[1:]]])
+    # full torque at rest but touching nothing: squeezing air earns nothing
+    assert reward.reward_terms(inputs(tau=tau))["contact"][0] == 0.0
+    touching = np.array([[True, False, False]])
+    assert reward.reward_terms(inputs(tau=tau, finger_contact=touching))["contact"][
+        0] == pytest.approx(1.0 / 3.0)  # fmt: skip
+    all3 = np.ones((1, 3), bool)
+    assert reward.reward_terms(inputs(tau=tau, finger_contact=all3))["contact"][0] == (
+        pytest.approx(1.0))
+    # moving at qdot_max: exp(-1)
+    qdot = np.array([[0.0, *hand.QDOT_MAX[1:]]])
+    t = reward.reward_terms(inputs(tau=tau, finger_contact=all3, motor_qdot=qdot))
+    assert t["contact"][0] == pytest.approx(np.exp(-1.0))
+    # an opening torque does not count
+    assert reward.reward_terms(inputs(tau=-tau, finger_contact=all3))["contact"][0] == 0.0
+
+
+def test_r5_object_speed_is_zero_at_rest_and_negative_moving():
+    assert reward.reward_terms(inputs())["object_speed"][0] == 0.0
+    v = np.array([[0.3, 0.4, 0.0]])
+    assert reward.reward_terms(inputs(object_vel=v))["object_speed"][0] == (
+        pytest.approx(np.exp(-0.5) - 1.0))
+
+
+def test_total_uses_the_paper_weights_and_terms_switch_off():
+    x = inputs(d=np.zeros((1, K)), object_vel=np.array([[1.0, 0.0, 0.0]]))
+    t = reward.reward_terms(x)
+    total = reward.total_reward(t, PAPER_REWARD_SCALES)
+    expected = sum(w * t[k][0] for k, w in PAPER_REWARD_SCALES.items())
+    assert total[0] == pytest.approx(expected)
+    assert PAPER_REWARD_SCALES == {"reach": 2.0, "align": 1.0, "enclose": 1.0, "contact": 2.0,
+                                   "object_speed": 0.3}  # fmt: skip
+    no_r1 = {**PAPER_REWARD_SCALES, "reach": 0.0}
+    assert reward.total_reward(t, no_r1)[0] == pytest.approx(expected - 2.0 * t["reach"][0])
+
+
+def test_default_config_is_the_paper_reward_with_extras_off():
+    cfg = EnvConfig()
+    for k, w in PAPER_REWARD_SCALES.items():
+        assert cfg.reward_scales[k] == w
+    assert cfg.reward_scales["secured_contact"] == 0.0
+    assert cfg.reward_scales["self_collision"] == 0.0
+    with pytest.raises(ValueError, match="unknown reward terms"):
+        EnvConfig.from_dict({"reward_scales": {"r9": 1.0}})
+    with pytest.raises(ValueError, match="unknown environment config keys"):
+        EnvConfig.from_dict({"episode_secs": 8})

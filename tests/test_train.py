@@ -1,0 +1,79 @@
+"""PPO end to end at CI size: env, update, checkpoint, resume, export, reload for inference."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from grasp_learning.train import TrainConfig, main, train
+from grasp_msgs_py import obs_layout
+from grasp_policy_node.policy import LearnedPolicy, PolicyLoadError
+
+ROOT = Path(__file__).resolve().parents[1]
+SMOKE = ROOT / "configs" / "smoke.json"
+SHIPPED = ROOT / "models" / "ppo_grasp"
+
+
+def test_two_iterations_checkpoint_resume_export(tmp_path):
+    run = tmp_path / "run"
+    cfg = TrainConfig.from_file(SMOKE)
+    out = train(cfg, run)
+    assert out["model"].num_timesteps == cfg.total_timesteps
+    assert (run / "checkpoint.pt").exists() and (run / "progress.csv").exists()
+    rows = (run / "progress.csv").read_text().splitlines()
+    assert rows[0].startswith("steps,") and "r/reach" in rows[0] and len(rows) == 3
+    assert (run / "best" / "policy.safetensors").exists()
+    # resume: picks up the step count and trains the rest
+    cfg.total_timesteps = 192
+    out2 = train(cfg, run, resume=True)
+    assert out2["model"].num_timesteps == 192
+    np.testing.assert_array_equal(out2["venv"].obs_rms.count > 0, True)
+    # export through the CLI and reload with the inference class (torch + numpy only)
+    dst = tmp_path / "model"
+    assert main(["--config", str(SMOKE), "--run", str(run), "--resume", "--total-timesteps",
+                 "192", "--export", str(dst)]) == 0  # fmt: skip
+    policy = LearnedPolicy(dst)
+    a = policy(np.zeros((3, obs_layout.SIZE)))
+    assert a.shape == (3, 7) and np.all(np.abs(a) <= 1.0)
+    card = json.loads((dst / "policy.json").read_text())
+    assert card["obs_layout_version"] == obs_layout.VERSION and card["total_steps"] > 0
+
+
+def test_loading_refuses_a_layout_mismatch_and_corrupt_files(tmp_path):
+    run = tmp_path / "run"
+    train(TrainConfig.from_file(SMOKE), run)
+    model = run / "best"
+    card = json.loads((model / "policy.json").read_text())
+    card["obs_layout_version"] = "grasp-obs-v0"
+    (model / "policy.json").write_text(json.dumps(card))
+    with pytest.raises(PolicyLoadError, match="does not match"):
+        LearnedPolicy(model)
+    card["obs_layout_version"] = obs_layout.VERSION
+    (model / "policy.json").write_text(json.dumps(card))
+    (model / "policy.safetensors").write_bytes(b"not a safetensors file")
+    with pytest.raises(PolicyLoadError, match="policy.safetensors"):
+        LearnedPolicy(model)
+    (model / "policy.json").write_text("{")
+    with pytest.raises(PolicyLoadError, match="policy.json"):
+        LearnedPolicy(model)
+
+
+def test_bad_config_file_names_itself(tmp_path):
+    bad = tmp_path / "bad.json"
+    bad.write_text('{"n_envz": 3}')
+    with pytest.raises(SystemExit, match="bad.json"):
+        TrainConfig.from_file(bad)
+
+
+@pytest.mark.skipif(not SHIPPED.exists(), reason="no committed policy in models/ppo_grasp yet")
+def test_committed_policy_matches_the_current_layout():
+    card = json.loads((SHIPPED / "policy.json").read_text())
+    assert card["obs_layout_version"] == obs_layout.VERSION
+    assert card["obs_layout"] == json.loads(json.dumps(obs_layout.describe()))
+    for key in ("config", "total_steps", "wall_s", "git_commit"):
+        assert key in card
+    policy = LearnedPolicy(SHIPPED)
+    assert policy(np.zeros((1, obs_layout.SIZE))).shape == (1, 7)

@@ -1,0 +1,87 @@
+"""The trial runner's definitions: secured grasp, recovery time, collision while reopening."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from grasp_learning import trial
+from grasp_learning.env import secured_contacts
+from grasp_msgs_py import hand
+from grasp_policy_node.scripted import ScriptedPolicy
+from grasp_sim_node import objects
+from grasp_sim_node.sim import ContactState
+
+
+def contacts(parts: list[str]) -> ContactState:
+    inner = np.zeros((1, 4), bool)
+    for p in parts:
+        inner[0, hand.GRASP_PARTS.index(p)] = True
+    z = np.zeros(1, bool)
+    return ContactState(np.zeros((1, 17)), inner, z, np.zeros(1, int), np.zeros((1, 3), bool), z, z)
+
+
+@pytest.mark.parametrize(
+    "parts,ok",
+    [
+        (["f1", "f3"], True), (["f2", "palm"], True), (["f3", "palm"], True),
+        (["f1", "f2"], False),  # no opposing side
+        (["f3"], False), (["palm"], False), ([], False),
+    ],
+)  # fmt: skip
+def test_secured_contact_condition(parts, ok):
+    assert secured_contacts(contacts(parts))[0] == ok
+
+
+def test_secured_needs_0_3_s_without_interruption():
+    dt = 0.04
+    tr = trial.GraspTracker(1, dt)
+    flags = [1, 1, 1, 1, 0, 1, 1, 1, 1, 1, 1, 1, 1, 1]
+    for k, f in enumerate(flags):
+        tr.update((k + 1) * dt, np.array([bool(f)]), np.array([False]))
+    # the run after the gap reaches 0.3 s (8 steps of 40 ms) at step 13
+    assert tr.secured_at[0] == pytest.approx(13 * dt)
+
+
+def test_recovery_time_counts_from_the_failure_and_only_for_lifted_trials():
+    dt = 0.04
+    tr = trial.GraspTracker(1, dt, needs_failure=True)
+    for k in range(10):  # a grasp before the push does not count
+        tr.update((k + 1) * dt, np.array([True]), np.array([False]))
+    assert np.isnan(tr.secured_at[0])
+    tr.failure(0, 0.4)
+    for k in range(10, 30):
+        tr.update((k + 1) * dt, np.array([k >= 20]), np.array([k == 12]))
+    assert tr.secured_at[0] == pytest.approx(28 * dt)
+    assert tr.recovery_time(0, lifted=True) == pytest.approx(28 * dt - 0.4)
+    assert tr.recovery_time(0, lifted=False) is None
+    assert tr.outer[0]  # an outer contact while reopening is remembered
+
+
+def test_seeds_are_a_fixed_function_of_object_task_index():
+    assert trial.trial_seed("cube", "static", 3) == trial.trial_seed("cube", "static", 3)
+    assert trial.trial_seed("cube", "static", 3) != trial.trial_seed("cube", "static", 4)
+    assert trial.trial_seed("cube", "static", 3) == 3970085981  # stable across machines (crc32)
+
+
+def test_baseline_trial_on_the_cube_is_secured_and_lifted():
+    cube = objects.load_object("cube")
+    res = trial.run_trials(ScriptedPolicy(2), cube, "static", [0, 1])
+    assert [r.seed for r in res] == [trial.trial_seed("cube", "static", i) for i in (0, 1)]
+    ok = [r for r in res if r.success]
+    assert ok, [r.as_dict() for r in res]
+    assert all(r.secured_at is not None for r in ok)
+    assert all(r.failure_at is None and r.recovery_time is None for r in res)
+    # the same trial alone gives the same result (batching does not change trials)
+    alone = trial.run_trials(ScriptedPolicy(1), cube, "static", [1])[0]
+    assert alone.as_dict() == res[1].as_dict()
+
+
+def test_key_state_trials_have_a_failure_at_start():
+    cube = objects.load_object("cube")
+    res = trial.run_trials(ScriptedPolicy(1), cube, "close_fingers", [0])[0]
+    assert res.failure_at == 0.0
+    s = trial.summarize([res])
+    assert s["n"] == 1 and 0.0 <= s["success_rate"] <= 1.0
+    with pytest.raises(ValueError, match="unknown task"):
+        trial.run_trials(ScriptedPolicy(1), cube, "juggle", [0])
