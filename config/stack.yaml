@@ -12,7 +12,7 @@ sim_node:
     # the offline environment's step (reproducible, and as fast as the pipeline allows) ...
     lockstep: true
     lockstep_on_command: true
-    lockstep_wait_s: 1.0
+    lockstep_wait_s: 0.5
     # ... capped at 5x real time (0 = uncapped). With lockstep false the simulator runs freely
     # at this factor and the nodes keep up as they can.
     real_time_factor: 5.0
@@ -34,7 +34,5 @@ policy_node:
     model_dir: models/ppo_grasp
     fallback_scripted: false
     obs_timeout_s: 0.5
-    # The scripted baseline's closing distance: 1 cm grasps the cube; BaselineParams' 4 cm
-    # default closes on nothing (to be replaced by the baseline_search result).
-    scripted_threshold: 0.01
-    scripted_torque: 1.6
+    # The scripted baseline uses BaselineParams' defaults (the baseline_search result);
+    # override with scripted_threshold / scripted_torque.

@@ -2,10 +2,10 @@
 separate processes (lockstep on commands) against grasp_learning.env.GraspEnv, from the same
 reset, with the same actions; the observations must agree to float32 precision.
 
-The test plays the policy: it computes the scripted baseline's action from the *environment's*
-observation, steps the environment with it, and sends the same action through the ActionFilter
-(the policy node's job; the environment filters internally) to the simulator node as the command
-answering the latest cloud.
+The test plays the policy: an open-loop action sequence (reach forward, then close the hand, so
+that contacts and finger torques are covered whatever a policy would do) steps the environment,
+and the same actions go through the ActionFilter (the policy node's job; the environment filters
+internally) to the simulator node as the commands answering the latest clouds.
 """
 
 from __future__ import annotations
@@ -25,7 +25,15 @@ DOMAIN_ID = 84
 REPO = Path(__file__).resolve().parents[1]
 PARAMS = REPO / "config" / "stack.yaml"
 START = {"x": 0.3, "y": 0.05, "yaw": 0.2}
-STEPS = 60  # 2.4 s: approach, first contacts, closing
+STEPS = 55  # 2.2 s: approach, first contacts, closing
+REACH_STEPS = 30
+
+
+def action(k: int) -> np.ndarray:
+    """Reach towards the object for REACH_STEPS, then stop and close all fingers."""
+    if k < REACH_STEPS:
+        return np.array([[0.6, 0.15, 0.0, 0.0, 0.0, 0.0, 0.0]])
+    return np.array([[0.0, 0.0, 0.0, 0.0, 0.9, 0.9, 0.9]])
 S = obs_layout.SLICES
 
 
@@ -66,9 +74,7 @@ def test_stack_observation_equals_offline_env(nodes) -> None:
     from grasp_learning.config import default_config
     from grasp_learning.env import GraspEnv
     from grasp_policy_node.action_filter import ActionFilter
-    from grasp_policy_node.scripted import ScriptedPolicy
     from grasp_sim_node import objects
-    from grasp_sim_node.baseline import BaselineParams
     from grasp_sim_node.placement import Placement
 
     client, children = nodes
@@ -98,7 +104,6 @@ def test_stack_observation_equals_offline_env(nodes) -> None:
     })  # fmt: skip
     info = client.reset(object="cube", motion="static", **START)
     stamp_ns = info["reset_ns"]
-    policy = ScriptedPolicy(1, BaselineParams(threshold=0.01))
     filt = ActionFilter(1, cfg.action_cutoff_hz)
     worst = np.zeros(obs_layout.SIZE)
 
@@ -108,19 +113,25 @@ def test_stack_observation_equals_offline_env(nodes) -> None:
         assert ok, f"no observation for the cloud at {stamp_ns / 1e9:.3f} s (step {k}):\n" + \
             "\n".join(list(children[1].tail)[-10:])  # fmt: skip
         diff = np.abs(got[stamp_ns].astype(np.float64) - obs_env.astype(np.float64))
+        # V is a unit vector towards the nearest point: the clouds' float32 rounding (~3e-8 m)
+        # moves it by up to ~2 * 3e-8 / d, so very near key points get that much slack
+        d = np.maximum(obs_env[S["d"]].astype(np.float64), 1e-6)
+        diff[S["V"]] = np.maximum(diff[S["V"]] - np.repeat(1e-7 / d, 3), 0.0)
         worst = np.maximum(worst, diff)
         if k == STEPS:
             break
-        action = policy(obs_env[None].astype(np.float64))
-        obs_env, *_ = env.step(action[0])
-        cmd_pub.publish(cv.command_to_msg(np.clip(filt(action)[0], -1, 1),
-                                          cv.stamp_from_ns(stamp_ns)))  # fmt: skip
+        a = action(k)
+        obs_env, *_ = env.step(a[0])
+        cmd_pub.publish(cv.command_to_msg(np.clip(filt(a)[0], -1, 1), cv.stamp_from_ns(stamp_ns)))
         stamp_ns += 40_000_000  # one control period
 
     by_field = {f.name: float(worst[S[f.name]].max()) for f in obs_layout.FIELDS}
-    print("largest |stack - env| per field:", by_field)
+    print("largest |stack - env| per field (V: beyond the float32 slack):", by_field)
     assert got, "no observations"
-    # the episode really did something: the hand moved and touched the object
-    assert float(np.abs(obs_env[S["q"]]).max()) > 0.1, "the fingers never closed"
+    # the episode really did something: the fingers closed on the object (torques)
+    assert float(np.abs(obs_env[S["q"]]).max()) > 0.3, "the fingers never closed"
+    assert float(np.abs(obs_env[S["tau"]]).max()) > 0.05, "no finger torque"
+    assert float(obs_env[S["d"]].min()) < 0.01, "the hand never reached the object"
     # float32 transport of the clouds (the PointCloud2 format) is the only difference
     assert max(by_field.values()) < 1e-5, by_field
+    assert by_field["q"] == by_field["tau"] == by_field["theta"] == 0.0, by_field

@@ -51,7 +51,7 @@ def test_object_sets():
     for name in YCB:
         assert (objects.DATA_DIR / f"{name}.npz").exists()
     size = sum(p.stat().st_size for p in objects.DATA_DIR.iterdir())
-    assert size < 5.5e6
+    assert size < 5e6
 
 
 def test_cube(specs):
@@ -85,8 +85,9 @@ def test_body_frame(specs):
         assert abs(s.visual_vertices[:, 2].min()) < 1e-6, name
         assert np.allclose(s.com[:2], 0, atol=1e-6), name
         assert 0 < s.com[2] < s.height, name
+        # the hulls' base is near the ground too: the visual mesh sinks < 2.5 mm at rest
         parts = np.concatenate(s.convex_parts)
-        assert parts[:, 2].min() > -2e-3, name  # hulls hug the ground too
+        assert -1e-3 < parts[:, 2].min() < 2.5e-3, name
 
 
 def test_parts_convex_and_small(specs):
@@ -126,7 +127,7 @@ def test_round_heuristic_matches_table(specs):
 
 
 def test_large_mesh_is_decimated(tmp_path):
-    ball = trimesh.creation.icosphere(subdivisions=6, radius=0.03)  # 81920 faces
+    ball = trimesh.creation.icosphere(subdivisions=5, radius=0.03)  # 20480 faces
     ball.export(tmp_path / "ball.stl")
     s = objects.load_mesh_file(tmp_path / "ball.stl")
     assert len(s.visual_faces) <= objects.MAX_VISUAL_FACES
@@ -165,6 +166,12 @@ def test_user_stl_and_obj(tmp_path):
     assert s.round and s.mass == pytest.approx(objects.DEFAULT_DENSITY * cyl.volume, rel=1e-4)
     s2 = objects.load_mesh_file(tmp_path / "tube.obj", name="t2", mass=0.2)  # from cache
     assert s2.mass == 0.2 and np.allclose(s2.inertia, s.inertia * 0.2 / s.mass)
+
+
+def test_millimetre_file_warns(tmp_path):
+    trimesh.creation.box(extents=(50, 50, 50)).export(tmp_path / "mm.stl")
+    with pytest.warns(UserWarning, match="mm.stl.*metres"):
+        objects.load_mesh_file(tmp_path / "mm.stl", mass=0.1)
 
 
 def test_user_nonconvex_is_decomposed(tmp_path):
@@ -215,6 +222,12 @@ def test_non_manifold_edge_is_repaired(tmp_path):
     with pytest.warns(UserWarning, match="sliver.stl.*non-manifold"):
         s = objects.load_mesh_file(path)
     assert any("non-manifold" in n for n in s.notes)
+    assert s.mass == pytest.approx(objects.DEFAULT_DENSITY * 0.05**3)
+
+    open_box = trimesh.Trimesh(box.vertices, box.faces[2:], process=False)  # a missing side
+    open_box.export(tmp_path / "open.obj")
+    with pytest.warns(UserWarning, match="open.obj.*filled holes"):
+        s = objects.load_mesh_file(tmp_path / "open.obj")
     assert s.mass == pytest.approx(objects.DEFAULT_DENSITY * 0.05**3)
 
 

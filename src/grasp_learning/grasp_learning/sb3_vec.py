@@ -1,6 +1,7 @@
 """The project's vector environment seen through stable-baselines3's VecEnv interface.
 
-No subprocesses: `GraspVecEnv` already steps all environments together on both cores.
+`GraspVecEnv` steps all environments in this process (MuJoCo on both cores);
+`ParallelVecEnv` splits them over worker processes so the numpy stages use both cores too.
 """
 
 from __future__ import annotations
@@ -12,10 +13,11 @@ import numpy as np
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv
 
 from grasp_learning.env import GraspVecEnv
+from grasp_learning.parallel_env import ParallelVecEnv
 
 
 class SB3VecEnv(VecEnv):
-    def __init__(self, env: GraspVecEnv):
+    def __init__(self, env: GraspVecEnv | ParallelVecEnv):
         self.env = env
         super().__init__(env.n_envs, env.observation_space, env.action_space)
         self._actions: np.ndarray | None = None
@@ -31,7 +33,9 @@ class SB3VecEnv(VecEnv):
         return obs, rew.astype(np.float32), terminated | truncated, infos
 
     def close(self) -> None:
-        pass
+        close = getattr(self.env, "close", None)
+        if close is not None:
+            close()
 
     def seed(self, seed: int | None = None) -> Sequence[None | int]:
         if seed is not None:

@@ -43,6 +43,8 @@ class TrainConfig:
     """environment steps (policy steps of one env) to train for"""
     n_envs: int = 16
     """environments stepped together (mujoco.batch on both cores)"""
+    n_workers: int = 1
+    """processes the environments are split over (2: perception and reward on both cores)"""
     n_steps: int = 128
     """steps per env per rollout (rollout = n_envs * n_steps transitions)"""
     batch_size: int = 512
@@ -133,9 +135,13 @@ def make_venv(cfg: TrainConfig):
     from stable_baselines3.common.vec_env import VecNormalize
 
     from grasp_learning.env import GraspVecEnv
+    from grasp_learning.parallel_env import ParallelVecEnv
     from grasp_learning.sb3_vec import SB3VecEnv
 
-    env = GraspVecEnv(cfg.n_envs, cfg.env, seed=cfg.seed)
+    if cfg.n_workers > 1:
+        env = ParallelVecEnv(cfg.n_envs, cfg.env, seed=cfg.seed, n_workers=cfg.n_workers)
+    else:
+        env = GraspVecEnv(cfg.n_envs, cfg.env, seed=cfg.seed)
     return VecNormalize(SB3VecEnv(env), norm_obs=True, norm_reward=cfg.normalize_reward,
                         clip_obs=cfg.clip_obs, gamma=cfg.gamma)  # fmt: skip
 
@@ -322,6 +328,7 @@ def train(cfg: TrainConfig, run_dir: Path, resume: bool = False) -> dict:
         save_checkpoint(ckpt_path, model, venv, state)
         csv_file.close()
         writer.close()
+        venv.close()
     print(f"{'stopped' if stop['now'] else 'done'} at {model.num_timesteps} steps, "
           f"{state['wall_s'] / 60:.1f} min; checkpoint {ckpt_path}")  # fmt: skip
     return {"model": model, "venv": venv, "state": state}

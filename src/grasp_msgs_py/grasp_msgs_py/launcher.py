@@ -301,13 +301,32 @@ class StackClient:
             pass
 
     # -- calls
-    def wait_ready(self, timeout: float, alive: Callable[[], None] | None = None) -> None:
-        """Until every service has a server and the three nodes are in the graph."""
+    def wait_ready(self, timeout: float, alive: Callable[[], None] | None = None,
+                   nodes: Sequence[str] | None = None) -> None:  # fmt: skip
+        """Until the nodes are in the graph, every service has a server and the pipeline's
+        topics have their publishers and subscribers (so that no first message is lost)."""
+        nodes = [exe for _, _, exe in NODES] if nodes is None else list(nodes)
+        n = self.node
+        links = {  # topic: (publisher node, subscriber node)
+            contract.CAMERA_POINTS[0]: ("sim_node", "perception_node"),
+            contract.CAMERA_POINTS[1]: ("sim_node", "perception_node"),
+            contract.JOINT_STATES: ("sim_node", "perception_node"),
+            services.OBJECT_INFO: ("sim_node", "perception_node"),
+            contract.OBSERVATION: ("perception_node", "policy_node"),
+            contract.COMMAND: ("policy_node", "sim_node"),
+        }
         deadline = time.monotonic() + timeout
         while True:
-            names = set(self.node.get_node_names())
-            missing = [exe for _, _, exe in NODES if exe not in names]
-            missing += [s for s, c in self._clients.items() if not c.service_is_ready()]
+            names = set(n.get_node_names())
+            missing = [exe for exe in nodes if exe not in names]
+            if "sim_node" in nodes:
+                missing += [s for s, c in self._clients.items() if not c.service_is_ready()]
+            for topic, (pub, sub) in links.items():
+                if pub in nodes and sub in nodes:
+                    pubs = {i.node_name for i in n.get_publishers_info_by_topic(topic)}
+                    subs = {i.node_name for i in n.get_subscriptions_info_by_topic(topic)}
+                    if pub not in pubs or sub not in subs:
+                        missing.append(f"{topic} ({pub} -> {sub})")
             if not missing:
                 return
             if alive is not None:
@@ -423,11 +442,15 @@ def _describe_disturbance(out: dict) -> str:
 # --- scenarios -------------------------------------------------------------------------------
 @dataclass
 class DemoOptions:
+    """The demo's episode; the defaults are the trial runner's reactive task (a 1.25 m/s push
+    once the hand is within 2 cm) on a carried cube whose seed the scripted baseline handles."""
+
     object: str = "cube"
     motion: str = "carried"
     seed: int = 3
-    push_speed: float = 0.5  # m/s
-    push_distance: float = 0.06  # m: push once the perceived hand-object distance is below
+    push_speed: float = 1.25  # m/s (trial.REACTIVE_SPEED)
+    push_angle: float = 90.0  # deg in the palm frame: 0 = along the approach, 90 = to finger 3
+    push_distance: float = 0.02  # m: push once the perceived hand-object distance is below
     push_after: float = 4.0  # s of sim time: push then at the latest
     episode_s: float = 8.0  # the interaction's length (as in training)
     settle_s: float = 0.5  # after a secured re-grasp, hold this long before lifting
@@ -454,10 +477,9 @@ def run_demo(client: StackClient, opt: DemoOptions, say: Callable[[str], None],
         c["t"] >= opt.push_after or client.min_d < opt.push_distance), 120.0, alive)  # fmt: skip
     if c is None:
         raise StackError("the episode does not advance (no /grasp/contact_state)")
-    # push sideways in the palm frame (towards finger 3 or away, by the seed's parity)
-    yaw = _palm_yaw(client)
-    side = 1.0 if opt.seed % 2 == 0 else -1.0
-    vec = [opt.push_speed * -math.sin(yaw) * side, opt.push_speed * math.cos(yaw) * side, 0.0]
+    # a horizontal push at push_angle in the palm frame (the palm's x axis is the approach)
+    ang = _palm_yaw(client) + math.radians(opt.push_angle)
+    vec = [opt.push_speed * math.cos(ang), opt.push_speed * math.sin(ang), 0.0]
     out = client.disturb(kind="push", vector=vec)
     say(f"t = {out['t']:.2f} s: {_describe_disturbance(out)} (hand-object distance "
         f"{client.min_d * 100:.1f} cm)")  # fmt: skip
@@ -546,6 +568,8 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--seed", type=int, default=DemoOptions.seed)
     ap.add_argument("--push-speed", type=float, default=DemoOptions.push_speed,
                     help="m/s of the mid-way push")
+    ap.add_argument("--push-angle", type=float, default=DemoOptions.push_angle,
+                    help="direction of the push in the palm frame (deg; 90 = towards finger 3)")
     ap.add_argument("--test", choices=("lift", "shake"), default="lift")
     ap.add_argument("--real-time-factor", type=float, default=None,
                     help="sim_node real_time_factor (a cap in lockstep; 0 = unlimited)")
@@ -658,7 +682,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         say("stack up: " + ", ".join(f"{c.label} (pid {c.proc.pid})" for c in children))
         if args.scenario == "demo":
             opt = DemoOptions(object=args.object, motion=args.motion, seed=args.seed,
-                              push_speed=args.push_speed, test=args.test)  # fmt: skip
+                              push_speed=args.push_speed, push_angle=args.push_angle,
+                              test=args.test)  # fmt: skip
             summary = run_demo(client, opt, say, alive)
             print_summary(summary, say)
             rc = EXIT_OK if summary["success"] else EXIT_FAILED

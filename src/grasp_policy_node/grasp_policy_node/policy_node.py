@@ -145,6 +145,9 @@ class PolicyNode(Node):
                                  t[contract.OBSERVATION_LAYOUT])  # fmt: skip
         self.create_subscription(String, services.OBJECT_INFO, self._on_object_info,
                                  qos.LATCHED_QOS)  # fmt: skip
+        self._last_tick = None
+        # a clock step of over 10 hold periods (and at least 1 s) is a jump, not a stall
+        self.jump_ns = int(max(10.0 / float(g("hold_rate_hz")), 1.0) * 1e9)
         self.create_timer(1.0 / float(g("hold_rate_hz")), self._check_stale)  # ROS clock
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(float(g("stats_period_s")), self._publish_stats, clock=steady)
@@ -249,9 +252,14 @@ class PolicyNode(Node):
 
     # ------------------------------------------------------------------ watchdog
     def _check_stale(self) -> None:
+        now = self.get_clock().now()
+        last_tick, self._last_tick = self._last_tick, now
         if self.last_obs_time is None:
             return
-        now = self.get_clock().now()
+        if last_tick is not None and (now - last_tick).nanoseconds > self.jump_ns:
+            # the clock jumped (the simulator's atomic lift test, a paused sim): not a stall
+            self.last_obs_time = now
+            return
         age = (now - self.last_obs_time).nanoseconds
         if age <= self.obs_timeout_ns:
             return

@@ -19,8 +19,9 @@ class CameraSpec:
     name: str
     pos: tuple[float, float, float]  # world position of the optical centre
     lookat: tuple[float, float, float]
-    width: int = 160  # 160x120 gives ~370 points of a 7 cm cube at 0.6 m for ~0.7 ms
-    height: int = 120
+    # 128x96 sees ~250 points of a 7 cm cube (two cameras) for ~60% of 160x120's rays
+    width: int = 128
+    height: int = 96
     fovy_deg: float = 55.0
 
     @property

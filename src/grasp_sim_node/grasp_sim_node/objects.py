@@ -211,9 +211,9 @@ def load_folder(path: str | os.PathLike) -> list[ObjectSpec]:
                 density=entry.get("density"),
                 rgba=tuple(entry["rgba"]) if "rgba" in entry else None,
             ))
-        except (TypeError, ValueError) as e:
-            if isinstance(e, MeshError):
-                raise
+        except MeshError:
+            raise
+        except (TypeError, ValueError) as e:  # e.g. a mass given as a string
             raise MeshError(f"{f}: bad entry in the folder's mass table ({e})") from e
     return specs
 
@@ -342,6 +342,9 @@ def process_mesh(path: Path, density: float = 1.0, mass: float | None = None,
     mesh = _read_mesh(path)
     source_faces = len(mesh.faces)
     mesh, notes = _repair(mesh, path)
+    size = float(mesh.extents.max())
+    if not 0.005 <= size <= 1.0:
+        notes.append(f"largest extent {size:.4g} m: is the file really in metres?")
     hull = _hull(mesh, path)
     if mesh.is_watertight and mesh.volume > 0:
         props = mesh
@@ -355,7 +358,8 @@ def process_mesh(path: Path, density: float = 1.0, mass: float | None = None,
     visual, note = _decimate(mesh)
     if note:
         notes.append(note)
-    ratio = volume / float(hull.volume)
+    # an open mesh's volume means little: CoACD (its manifold preprocessing) decides
+    ratio = volume / float(hull.volume) if props is mesh else 0.0
     gap = _side_gap(mesh, hull)
     if ratio >= SINGLE_HULL_RATIO and gap <= MAX_SIDE_GAP:
         parts, method = [hull.vertices], "convex hull"
@@ -656,7 +660,7 @@ def _decimate(mesh: trimesh.Trimesh) -> tuple[trimesh.Trimesh, str | None]:
                                     o3d.utility.Vector3iVector(mesh.faces))
     probe = np.concatenate([mesh.vertices, mesh.sample(20_000, seed=0)])
     target = MAX_VISUAL_FACES
-    while target < 0.8 * n:
+    while target < n:
         dec = src.simplify_quadric_decimation(target)
         v, f = np.asarray(dec.vertices), np.asarray(dec.triangles)
         err = max(_surface_distance(v, f, probe).max(),

@@ -20,22 +20,21 @@ MUJOCO_GL=egl unless set, with OSMesa as the fallback when EGL cannot make a con
 
 from __future__ import annotations
 
+import argparse
+import dataclasses
 import os
+import subprocess
 import sys
+from pathlib import Path
+from typing import TYPE_CHECKING
 
-_USER_GL = os.environ.get("MUJOCO_GL")  # before mujoco picks its GL backend at import
-os.environ.setdefault("MUJOCO_GL", "egl")
+import numpy as np
 
-import argparse  # noqa: E402
-import dataclasses  # noqa: E402
-import subprocess  # noqa: E402
-from pathlib import Path  # noqa: E402
+from grasp_msgs_py import hand
+from grasp_sim_node.cameras import DEFAULT_CAMERAS, CameraRig, CameraSpec
 
-import mujoco  # noqa: E402
-import numpy as np  # noqa: E402
-
-from grasp_msgs_py import hand  # noqa: E402
-from grasp_sim_node.cameras import DEFAULT_CAMERAS, CameraRig, CameraSpec  # noqa: E402
+if TYPE_CHECKING:  # mujoco is imported once the GL backend is chosen (`select_gl`)
+    import mujoco
 
 CAMERA_NAMES = tuple(c.name for c in DEFAULT_CAMERAS)
 STARTS = ("normal", "close_fingers", "shallow_grasp")
@@ -69,7 +68,8 @@ def _probe(backend: str) -> str | None:
 
 
 def _activate(backend: str) -> None:
-    """Make `mujoco.Renderer` use `backend` in this process (even if mujoco chose another)."""
+    """Make `mujoco.Renderer` use `backend`, even if mujoco was imported with another one."""
+    os.environ["MUJOCO_GL"] = backend
     from mujoco.rendering.classic import gl_context
 
     if backend == "egl":
@@ -79,20 +79,22 @@ def _activate(backend: str) -> None:
     else:
         return  # glfw / glx: what mujoco picked at import
     gl_context.GLContext = GLContext
-    os.environ["MUJOCO_GL"] = backend
 
 
 def select_gl() -> str:
-    """Choose the GL backend once per process: $MUJOCO_GL if the user set it, else EGL if a
-    probe succeeds, else OSMesa. Raises GLUnavailable naming what was tried and why."""
+    """Choose the GL backend once per process: $MUJOCO_GL if set, else EGL if a probe in a
+    fresh process renders, else OSMesa. Raises GLUnavailable naming what was tried and why.
+
+    PyOpenGL fixes its platform when first imported, so a failed backend cannot be swapped for
+    another in the same process: hence the probe before committing to one.
+    """
     global _active_gl
     if _active_gl is not None:
         return _active_gl
-    if _USER_GL:
-        backend = _USER_GL.lower()
-    elif "OpenGL" in sys.modules:  # PyOpenGL's platform is fixed once imported
+    backend = os.environ.get("MUJOCO_GL", "").lower()
+    if not backend and "OpenGL" in sys.modules:  # the platform is already fixed
         backend = os.environ.get("PYOPENGL_PLATFORM", "egl").lower()
-    else:
+    if not backend:
         errors = {}
         for backend in GL_BACKENDS:
             err = _probe(backend)
@@ -116,6 +118,8 @@ def select_gl() -> str:
 def make_renderer(model: mujoco.MjModel, width: int, height: int) -> mujoco.Renderer:
     """An offscreen renderer with shadows and reflections off (the scene has one light)."""
     backend = select_gl()
+    import mujoco
+
     vis = model.vis.global_
     vis.offwidth, vis.offheight = max(vis.offwidth, width), max(vis.offheight, height)
     try:
@@ -144,6 +148,8 @@ def _az_el_dist(forward: np.ndarray) -> tuple[float, float, float]:
 
 
 def free_camera(azimuth: float, elevation: float, distance: float, lookat) -> mujoco.MjvCamera:
+    import mujoco
+
     cam = mujoco.MjvCamera()
     cam.type = mujoco.mjtCamera.mjCAMERA_FREE
     cam.azimuth, cam.elevation, cam.distance = azimuth, elevation, distance
@@ -197,7 +203,7 @@ def cloud_figure(xyz: np.ndarray, rgb: np.ndarray, width: int, height: int, path
     order = np.argsort(xyz[:, 2])
     ax.scatter(xyz[order, 0], xyz[order, 1], c=rgb[order] / 255.0, s=2.0, marker=".",
                linewidths=0)  # fmt: skip
-    ax.set_aspect("equal", adjustable="datalim")
+    ax.set_aspect("equal", adjustable="box")
     ax.set_xlim(-0.15, 0.65)
     ax.set_ylim(-0.4, 0.4)
     ax.set_xlabel("x (m)")
@@ -279,6 +285,8 @@ def render_all(args: argparse.Namespace) -> list[Path]:
     view = args.view or nothing
     written: list[Path] = []
     if cams or view:
+        import mujoco
+
         data = sim.get_data(0)
         mujoco.mj_forward(sim.model, data)
         renderer = make_renderer(sim.model, w, h)

@@ -146,7 +146,7 @@ class SimNode(Node):
             "advance one control period per /grasp/step call (or per answering command)"))
         p("lockstep_on_command", False, _descriptor(
             "with lockstep: a command answering the latest cloud also advances one period"))
-        p("lockstep_wait_s", 1.0, _descriptor(
+        p("lockstep_wait_s", 0.5, _descriptor(
             "lockstep: re-publish the latest frame when no command answers it within this "
             "(wall s)", read_only=False, lo=0.01, hi=3600.0))
         p("cloud_rate_hz", contract.CLOUD_RATE_HZ, _descriptor(

@@ -1,0 +1,202 @@
+"""Full `GraspVecEnv` steps per second against physics alone on the same scenes and commands.
+
+One env step = action filter -> PD targets -> 20 substeps -> both ray-cast cameras ->
+perception (segmentation, dense cloud, key points, d/V, down-sampling) -> reward -> auto-reset.
+The scripted baseline drives the envs (training objects, the default start mix, static), so the
+scenes go through reaching, contact and grasping. Stages are timed by wrapping the env's
+`sim.step`, `sim.cast`, `sim.contacts`, `perception.process`, the reward terms and `reset_envs`
+(exclusive times: a reset's own cast counts as cast); "python" is the rest of `env.step`.
+
+Physics alone: the batch state just before each of the run's `sim.step` calls is recorded, then
+each is restored (untimed) and `GraspSim.step` timed again: the same scenes, the same commands.
+
+    python benchmarks/env_throughput.py [--n-envs 8 16 32] [--steps 100] [--json out.json]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+
+from grasp_learning import env as envmod
+from grasp_learning.env import GraspVecEnv
+from grasp_policy_node.scripted import ScriptedPolicy
+
+STAGES = ("physics", "cast", "contacts", "perception", "reward", "reset")
+
+
+class StageTimer:
+    """Exclusive wall time per stage of nested, wrapped calls."""
+
+    def __init__(self) -> None:
+        self.total = dict.fromkeys(STAGES, 0.0)
+        self.calls = dict.fromkeys(STAGES, 0)
+        self._stack: list[float] = []  # time spent in children of each open call
+
+    def wrap(self, stage: str, fn: Callable) -> Callable:
+        def timed(*args, **kwargs):
+            self._stack.append(0.0)
+            t0 = time.perf_counter()
+            try:
+                return fn(*args, **kwargs)
+            finally:
+                dt = time.perf_counter() - t0
+                children = self._stack.pop()
+                self.total[stage] += dt - children
+                self.calls[stage] += 1
+                if self._stack:
+                    self._stack[-1] += dt
+
+        return timed
+
+    def reset(self) -> None:
+        self.total = dict.fromkeys(STAGES, 0.0)
+        self.calls = dict.fromkeys(STAGES, 0)
+
+
+def snapshot(sim) -> dict:
+    """Everything `GraspSim.step` reads: the batch state and the per-env object switches."""
+    out = {"state": sim.batch.state.copy(), "active": sim.active.copy()}
+    for name in ("gravcomp", "contype", "conaffinity"):
+        if hasattr(sim, name):
+            out[name] = getattr(sim, name).copy()
+    return out
+
+
+def restore(sim, snap: dict) -> None:
+    sim.batch.state[:] = snap["state"]
+    sim.active[:] = snap["active"]
+    for name in ("gravcomp", "contype", "conaffinity"):
+        if name in snap:
+            getattr(sim, name)[:] = snap[name]
+
+
+def instrument(env: GraspVecEnv, timer: StageTimer, snapshots: list) -> Callable[[], None]:
+    """Wrap the env's stages (instance attributes; the reward function in the env's module);
+    returns the function that undoes the module patch."""
+    sim = env.sim
+    step = sim.step
+
+    def recorded_step(*args, **kwargs):
+        if not args and not kwargs:  # the env's control step (not a key state's closing)
+            snapshots.append(snapshot(sim))
+        return step(*args, **kwargs)
+
+    sim.step = timer.wrap("physics", recorded_step)
+    sim.cast = timer.wrap("cast", sim.cast)
+    sim.contacts = timer.wrap("contacts", sim.contacts)
+    env.perception.process = timer.wrap("perception", env.perception.process)
+    env.reset_envs = timer.wrap("reset", env.reset_envs)
+    terms, total = envmod.reward.reward_terms, envmod.reward.total_reward
+    envmod.reward.reward_terms = timer.wrap("reward", terms)
+    envmod.reward.total_reward = timer.wrap("reward", total)
+
+    def undo() -> None:
+        envmod.reward.reward_terms, envmod.reward.total_reward = terms, total
+
+    return undo
+
+
+def run(n_envs: int, steps: int, warmup: int, seed: int) -> dict:
+    env = GraspVecEnv(n_envs, seed=seed)
+    policy = ScriptedPolicy(n_envs)
+    obs = env.reset()
+    policy.reset()
+    for _ in range(warmup):
+        obs, *_ = env.step(policy(obs))
+    timer, snaps = StageTimer(), []
+    undo = instrument(env, timer, snaps)
+    try:
+        wall, resets = 0.0, 0
+        for _ in range(steps):
+            act = policy(obs)
+            t0 = time.perf_counter()
+            obs, _, term, trunc, _ = env.step(act)
+            wall += time.perf_counter() - t0
+            done = np.flatnonzero(term | trunc)
+            resets += len(done)
+            policy.reset(done)
+    finally:
+        undo()
+    # physics alone: GraspSim.step from each recorded state (the env's own sim and commands)
+    sim, step = env.sim, type(env.sim).step
+    physics_only = 0.0
+    for s in snaps:
+        restore(sim, s)
+        t0 = time.perf_counter()
+        step(sim)
+        physics_only += time.perf_counter() - t0
+    stages = dict(timer.total)
+    stages["python"] = wall - sum(stages.values())
+    dt = sim.control_dt
+    env_rate = n_envs * steps / wall
+    phys_rate = n_envs * steps / physics_only
+    return {
+        "n_envs": n_envs, "steps": steps, "resets": resets, "wall_s": wall,
+        "env_steps_per_s": env_rate, "physics_steps_per_s": phys_rate,
+        "env_sim_s_per_s": env_rate * dt, "physics_sim_s_per_s": phys_rate * dt,
+        "ratio": env_rate / phys_rate,
+        "stage_us_per_env_step": {k: v / (n_envs * steps) * 1e6 for k, v in stages.items()},
+        "stage_fraction": {k: v / wall for k, v in stages.items()},
+        "physics_only_us_per_env_step": physics_only / (n_envs * steps) * 1e6,
+        "loadavg": list(os.getloadavg()),
+    }  # fmt: skip
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--n-envs", type=int, nargs="+", default=[8, 16, 32])
+    ap.add_argument("--steps", type=int, default=100, help="timed vector steps per N")
+    ap.add_argument("--warmup", type=int, default=10, help="untimed vector steps first")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--json", type=Path, metavar="OUT", help="write the numbers here")
+    args = ap.parse_args()
+    if any(n < 1 for n in args.n_envs):
+        ap.error("--n-envs: each count must be >= 1")
+    if args.steps < 1 or args.warmup < 0:
+        ap.error("--steps must be >= 1 and --warmup >= 0")
+    load0 = os.getloadavg()
+    print(f"load average {' '.join(f'{x:.2f}' for x in load0)} ({os.cpu_count()} CPUs) before",
+          flush=True)  # fmt: skip
+    rows = []
+    for n in args.n_envs:
+        rows.append(run(n, args.steps, args.warmup, args.seed))
+        r = rows[-1]
+        print(f"  N={n}: {r['steps']} steps in {r['wall_s']:.1f} s, {r['resets']} resets, "
+              f"load {' '.join(f'{x:.2f}' for x in r['loadavg'])}", flush=True)  # fmt: skip
+
+    print("\nThroughput (env-steps/s = N x vector steps/s; sim-s/s = simulated s per wall s)")
+    print(f"{'N':>3s} {'env steps/s':>11s} {'sim-s/s':>8s} {'physics steps/s':>15s} "
+          f"{'sim-s/s':>8s} {'env/physics':>11s} {'load 1 min':>10s}")  # fmt: skip
+    for r in rows:
+        print(f"{r['n_envs']:3d} {r['env_steps_per_s']:11.0f} {r['env_sim_s_per_s']:8.2f} "
+              f"{r['physics_steps_per_s']:15.0f} {r['physics_sim_s_per_s']:8.2f} "
+              f"{r['ratio']:11.2f} {r['loadavg'][0]:10.2f}")  # fmt: skip
+    names = list(rows[0]["stage_us_per_env_step"])
+    print("\nPer-stage cost, microseconds per env step (share of env.step time)")
+    print(f"{'stage':12s}" + "".join(f"{'N=' + str(r['n_envs']):>16s}" for r in rows))
+    for k in names:
+        cells = [f"{r['stage_us_per_env_step'][k]:9.0f} ({r['stage_fraction'][k]:4.0%})"
+                 for r in rows]  # fmt: skip
+        print(f"{k:12s}" + "".join(cells))
+    print(f"{'total':12s}" + "".join(f"{1e6 / r['env_steps_per_s']:9.0f}{'':7s}" for r in rows))
+    print(f"{'phys. alone':12s}" + "".join(
+        f"{r['physics_only_us_per_env_step']:9.0f}{'':7s}" for r in rows))  # fmt: skip
+    load1 = os.getloadavg()
+    print(f"\nload average {' '.join(f'{x:.2f}' for x in load1)} after")
+    if args.json:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        out = {"load_before": list(load0), "load_after": list(load1), "cpus": os.cpu_count(),
+               "runs": rows}  # fmt: skip
+        args.json.write_text(json.dumps(out, indent=2) + "\n")
+        print(f"wrote {args.json}")
+
+
+if __name__ == "__main__":
+    main()

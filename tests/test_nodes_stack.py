@@ -1,0 +1,128 @@
+"""End to end: sim_node, perception_node and policy_node as separate processes (the shipped
+config/stack.yaml: lockstep on commands, uncapped here), driven through the services.
+
+With the scripted baseline always; with the learned policy when models/ppo_grasp holds one
+(skipped with the reason otherwise). Checked: the stack grasps the cube and the lift test via
+/grasp/lift_test passes; a push injected through /grasp/disturb mid-grasp is followed by a
+secured re-grasp (the trial runner's definition, reported by the simulator) and a passed lift;
+the launcher's demo runs as the README's main job does; every node exits 0 on SIGINT.
+"""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from grasp_msgs_py import contract
+from grasp_msgs_py.launcher import DemoOptions, StackClient, run_demo, start_node, stop_children
+
+REPO = Path(__file__).resolve().parents[1]
+PARAMS = REPO / "config" / "stack.yaml"
+MODEL = REPO / "models" / "ppo_grasp"
+DOMAINS = {"scripted": 85, "learned": 86, "launcher": 87}
+EPISODE_S = 8.0  # the interaction's length in training and in the trial runner
+# The reactive scenario: a carried cube, pushed once the perceived hand-object distance is below
+# 2 cm (the trial runner's REACTIVE_DISTANCE); its seed and push are the demo's.
+REACTIVE = DemoOptions()
+
+
+@pytest.fixture(scope="module", params=["scripted", "learned"])
+def stack(request):
+    policy = request.param
+    if policy == "learned" and not (MODEL / "policy.json").is_file():
+        pytest.skip(f"no learned model in {MODEL} (train one with grasp_train); the scripted "
+                    "variant of these tests always runs")  # fmt: skip
+    domain = DOMAINS[policy]
+    with pytest.MonkeyPatch.context() as mp:
+        for k, v in contract.ros_env(domain).items():
+            if k.startswith("ROS_"):
+                mp.setenv(k, v)
+        overrides = {
+            "sim_node": ["real_time_factor:=0.0"],
+            "perception_node": [],
+            "policy_node": [f"policy:={policy}", f"model_dir:={MODEL}"],
+        }
+        children = [start_node(exe, domain, PARAMS, ov, keep=None) for exe, ov in overrides.items()]
+        client = StackClient(domain_id=domain, name=f"stack_test_{policy}")
+
+        def alive() -> None:
+            for c in children:
+                assert c.returncode is None, f"{c.label} died:\n" + "\n".join(c.tail)
+
+        try:
+            client.wait_ready(90.0, alive)
+            yield client, children, alive, policy
+        finally:
+            client.close()
+            stop_children(children, 5.0, print)
+    for c in children:
+        assert c.returncode == 0, f"{c.label} exited with {c.returncode}:\n" + "\n".join(c.tail)
+
+
+def _log(children) -> str:
+    return "\n".join(line for c in children for line in list(c.tail)[-15:])
+
+
+def test_grasps_the_cube_and_lifts_it(stack) -> None:
+    client, children, alive, _ = stack
+    info = client.reset(object="cube", x=0.3, y=0.05, yaw=0.2, seed=1)
+    ep = info["episode"]
+    c = client.wait_for(lambda c: c["episode"] == ep and (c["secured"] or c["t"] >= EPISODE_S),
+                        120.0, alive)  # fmt: skip
+    assert c is not None, "the episode does not advance:\n" + _log(children)
+    assert c["secured"], f"no secured grasp within {EPISODE_S:g} s: {c}\n" + _log(children)
+    res = client.lift_test(test="lift")
+    assert res["success"], res
+    assert res["clearance"] > 0.05 and res["before"]["secured"], res
+    # the episode is over: a second lift test is refused, and nothing changes
+    ok, reason = client.request(contract.SRV_LIFT_TEST, test="lift")
+    assert not ok and "already ran" in reason
+
+
+def test_push_mid_grasp_is_followed_by_a_secured_regrasp(stack) -> None:
+    client, children, alive, _ = stack
+    lines: list[str] = []
+    out = run_demo(client, REACTIVE, lines.append, alive)
+    lift, push = out["lift"], out["push"]
+    assert push["t"] > 0.0, out
+    assert lift["disturbances"] == 1 and lift["disturbed_at"] == pytest.approx(push["t"])
+    assert lift["secured_at"] is not None and lift["secured_at"] > push["t"], (lift, lines)
+    assert lift["success"], (lift, lines)
+    assert lift["recovery_time"] == pytest.approx(lift["secured_at"] - push["t"])
+
+
+def test_lockstep_step_service_and_stats(stack) -> None:
+    client, children, alive, _ = stack
+    # the stack runs on its own (lockstep on commands); /grasp/step adds a period on demand
+    resp = client.call(contract.SRV_STEP)
+    assert resp.success, resp.message
+    deadline = time.monotonic() + 10
+    while not {"sim_node", "perception_node", "policy_node"} <= set(client.stats):
+        alive()
+        assert time.monotonic() < deadline, f"no ~/stats from every node: {client.stats}"
+        time.sleep(0.1)
+    sim = client.stats["sim_node"]
+    assert sim["periods"] > 0 and sim["dropped"] == {}, sim
+    assert client.stats["perception_node"]["observations"] > 0
+    assert client.stats["policy_node"]["commands"] > 0
+
+
+def test_launcher_demo_end_to_end() -> None:
+    """`grasp_launch --headless --scenario demo --policy scripted`, as the README runs it."""
+    cmd = [str(Path(sys.executable).parent / "grasp_launch"), "--headless", "--scenario", "demo",
+           "--policy", "scripted", "--domain-id", str(DOMAINS["launcher"]),
+           "--real-time-factor", "0"]  # fmt: skip
+    t0 = time.monotonic()
+    out = subprocess.run(cmd, capture_output=True, text=True, timeout=180, cwd=REPO,
+                         env=contract.ros_env(DOMAINS["launcher"]))  # fmt: skip
+    wall = time.monotonic() - t0
+    text = out.stdout + out.stderr
+    assert "[sim] " in text and "[perception] " in text and "[policy] " in text, text
+    assert "timeline (sim time since the reset):" in text and "push:" in text, text
+    assert "lift test: SUCCESS" in text, text
+    assert out.returncode == 0, text
+    assert wall < 60.0, f"the demo took {wall:.1f} s"
