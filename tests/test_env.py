@@ -92,3 +92,22 @@ def test_key_initial_states(specs):
     q = env.sim.finger_q()[1]
     assert q[1] > np.radians(100) and not c.geom_counts[1].any()
     assert env.starts[0].kind == "shallow_grasp" and env.starts[1].kind == "close_fingers"
+
+
+def test_parallel_workers_give_the_same_episodes():
+    from grasp_learning.parallel_env import ParallelVecEnv
+
+    cfg = EnvConfig(objects=("cube", "013_apple"))
+    par = ParallelVecEnv(2, cfg, seed=6, n_workers=2)
+    try:
+        one = GraspVecEnv(2, cfg, seed=6)
+        np.testing.assert_array_equal(par.reset(), one.reset())
+        a = np.random.default_rng(1).uniform(-0.3, 0.3, (2, 7))
+        for _ in range(3):
+            p, q = par.step(a), one.step(a)
+            np.testing.assert_array_equal(p[0], q[0])
+            np.testing.assert_array_equal(p[1], q[1])
+        with pytest.raises(ValueError, match="seed"):
+            par.seed(7)
+    finally:
+        par.close()

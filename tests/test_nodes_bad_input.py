@@ -57,10 +57,11 @@ class Inbox:
             return len(self.msgs)
 
 
-def wait_log(child, text: str, timeout: float = 10.0) -> str:
+def wait_log(child, text: str, timeout: float = 10.0, since: int = 0) -> str:
+    """The first line of the node's output (from line `since` on) containing `text`."""
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
-        for line in list(child.tail):
+        for line in list(child.tail)[since:]:
             if text in line:
                 return line
         time.sleep(0.05)
@@ -251,8 +252,9 @@ def test_policy_bad_input_and_hold(stack) -> None:
     wait_log(node, "does not match the policy's")
     send(1.16)
     wait_log(node, "the published layout does not match")
+    since = len(node.tail)
     layout.publish(cv.layout_to_msg(obs_layout.describe()))
-    wait_log(node, "matches the policy's")
+    wait_log(node, "matches the policy's", since=since)
 
     start = len(cmds)
     send(1.2)
@@ -325,9 +327,10 @@ def test_sim_bad_commands_and_requests(stack) -> None:
     states.wait(lambda m: True, start=start)
     # a valid command is still applied, then the watchdog stops the wrist when commands stop
     now = states.msgs[-1].header.stamp
+    since = len(node.tail)
     cmd.publish(cv.command_to_msg(np.array([0.2, 0, 0, 0, 0, 0, 0]), now))
-    wait_log(node, "state -> running")
-    wait_log(node, "state -> stale: no command for")
+    wait_log(node, "state -> running", since=since)
+    wait_log(node, "state -> stale: no command for", since=since)
     stats = stats_of(client, "sim_node")
     assert stats["dropped"].get("bad_command", 0) >= 5, stats
     assert stats["watchdog_holds"] >= 1, stats

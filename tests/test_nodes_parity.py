@@ -109,7 +109,7 @@ def test_stack_observation_equals_offline_env(nodes) -> None:
 
     for k in range(STEPS + 1):
         with cond:
-            ok = cond.wait_for(lambda: stamp_ns in got, timeout=20.0)
+            ok = cond.wait_for(lambda ns=stamp_ns: ns in got, timeout=20.0)
         assert ok, f"no observation for the cloud at {stamp_ns / 1e9:.3f} s (step {k}):\n" + \
             "\n".join(list(children[1].tail)[-10:])  # fmt: skip
         diff = np.abs(got[stamp_ns].astype(np.float64) - obs_env.astype(np.float64))

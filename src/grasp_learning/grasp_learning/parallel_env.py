@@ -44,6 +44,7 @@ class ParallelVecEnv:
             raise ValueError(f"n_envs {n_envs} must be a multiple of n_workers {n_workers}")
         self.n_envs = n_envs
         self.cfg = config
+        self._seed = seed
         per = n_envs // n_workers
         worker_cfg = EnvConfig.from_dict({**config.to_dict(),
                                           "nthread": max(1, config.nthread // n_workers)})  # fmt: skip
@@ -62,7 +63,9 @@ class ParallelVecEnv:
         self._split = np.cumsum([per] * n_workers)[:-1]
 
     def seed(self, seed: int) -> None:
-        raise NotImplementedError("seed a ParallelVecEnv at construction")
+        """The workers are seeded at construction; re-seeding to another seed is refused."""
+        if seed != self._seed:
+            raise ValueError(f"ParallelVecEnv was built with seed {self._seed}, not {seed}")
 
     def reset(self) -> np.ndarray:
         for c in self.conns:

@@ -96,6 +96,7 @@ class PerceptionNode(Node):
         self.drops = services.DropLog(self.get_logger().error, float(g("log_throttle_s")))
         self.counts = {"pairs": 0, "observations": 0, "repeated": 0, "inexact_joint_state": 0,
                        "episodes": 0}  # fmt: skip
+        self.last_ns = -1
         self.proc_ms: deque[float] = deque(maxlen=200)
 
         self.info: dict | None = None
@@ -104,7 +105,6 @@ class PerceptionNode(Node):
         self.pending: OrderedDict[int, dict[int, tuple]] = OrderedDict()  # stamp -> cam -> cloud
         self.ready: OrderedDict[int, tuple] = OrderedDict()  # complete pairs awaiting a JS
         self.js: deque[tuple[int, np.ndarray, np.ndarray]] = deque(maxlen=JS_HISTORY)
-        self.last_ns = -1
         self.last_msg: JointState | None = None
         self._state = ""
 
@@ -119,13 +119,15 @@ class PerceptionNode(Node):
                                                  t[contract.KEYPOINT_MARKERS])  # fmt: skip
         self.pub_stats = self.create_publisher(String, services.STATS, qos.STATE_QOS)
         self.pub_layout.publish(cv.layout_to_msg(obs_layout.describe(), obs_layout.entry_names()))
+        # object info first: of messages ready together the executor takes the subscriptions in
+        # creation order, so a reset's info (published just before its first frame) comes first
+        self.create_subscription(String, services.OBJECT_INFO, self._on_object_info,
+                                 qos.LATCHED_QOS)  # fmt: skip
         for ci, topic in enumerate(contract.CAMERA_POINTS):
             self.create_subscription(PointCloud2, topic, lambda m, ci=ci: self._on_cloud(ci, m),
                                      t[topic])  # fmt: skip
         self.create_subscription(JointState, contract.JOINT_STATES, self._on_joint_state,
                                  t[contract.JOINT_STATES])  # fmt: skip
-        self.create_subscription(String, services.OBJECT_INFO, self._on_object_info,
-                                 qos.LATCHED_QOS)  # fmt: skip
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(float(g("stats_period_s")), self._publish_stats, clock=steady)
         self._logged_drops = 0
@@ -149,6 +151,10 @@ class PerceptionNode(Node):
             self.drops.drop("bad_object_info", f"dropped object info on {services.OBJECT_INFO}: "
                             f"{type(e).__name__}: {e}")  # fmt: skip
             return
+        if self.last_ns >= reset_ns:
+            self.drops.drop("late_episode_info", f"the object info of episode "
+                            f"{info.get('episode')} came after its first frame "
+                            f"({reset_ns / 1e9:.3f} s): its filters restart one frame late")
         self.info = info
         self.reset_ns = reset_ns
         self.episode_started = False

@@ -139,12 +139,13 @@ class PolicyNode(Node):
         t = qos.TOPIC_QOS
         self.pub_cmd = self.create_publisher(JointState, contract.COMMAND, t[contract.COMMAND])
         self.pub_stats = self.create_publisher(String, services.STATS, qos.STATE_QOS)
-        self.create_subscription(JointState, contract.OBSERVATION, self._on_observation,
-                                 t[contract.OBSERVATION])  # fmt: skip
-        self.create_subscription(String, contract.OBSERVATION_LAYOUT, self._on_layout,
-                                 t[contract.OBSERVATION_LAYOUT])  # fmt: skip
+        # info and layout first: the executor takes ready subscriptions in creation order
         self.create_subscription(String, services.OBJECT_INFO, self._on_object_info,
                                  qos.LATCHED_QOS)  # fmt: skip
+        self.create_subscription(String, contract.OBSERVATION_LAYOUT, self._on_layout,
+                                 t[contract.OBSERVATION_LAYOUT])  # fmt: skip
+        self.create_subscription(JointState, contract.OBSERVATION, self._on_observation,
+                                 t[contract.OBSERVATION])  # fmt: skip
         self._last_tick = None
         # a clock step of over 10 hold periods (and at least 1 s) is a jump, not a stall
         self.jump_ns = int(max(10.0 / float(g("hold_rate_hz")), 1.0) * 1e9)
