@@ -21,7 +21,7 @@ from grasp_msgs_py import contract, obs_layout, qos
 from grasp_msgs_py import convert as cv
 from grasp_msgs_py.launcher import StackClient, start_node, stop_children
 
-DOMAIN_ID = 84
+DOMAIN_ID = 77  # and 78 (full-frame clouds)
 REPO = Path(__file__).resolve().parents[1]
 PARAMS = REPO / "config" / "stack.yaml"
 START = {"x": 0.3, "y": 0.05, "yaw": 0.2}
@@ -37,17 +37,21 @@ def action(k: int) -> np.ndarray:
 S = obs_layout.SLICES
 
 
-@pytest.fixture(scope="module")
-def nodes():
+@pytest.fixture(scope="module", params=[False, True], ids=["roi", "full_frame"])
+def nodes(request):
+    """sim_node casting the object's image region (default) or every pixel (organised clouds
+    with NaN for no hit): the object's points, hence the observations, are the same."""
+    domain = DOMAIN_ID + int(request.param)
     with pytest.MonkeyPatch.context() as mp:
-        for k, v in contract.ros_env(DOMAIN_ID).items():
+        for k, v in contract.ros_env(domain).items():
             if k.startswith("ROS_"):
                 mp.setenv(k, v)
+        sim_args = ["real_time_factor:=0.0", f"full_frame_clouds:={str(request.param).lower()}"]
         children = [
-            start_node("sim_node", DOMAIN_ID, PARAMS, ["real_time_factor:=0.0"], keep=None),
-            start_node("perception_node", DOMAIN_ID, PARAMS, keep=None),
+            start_node("sim_node", domain, PARAMS, sim_args, keep=None),
+            start_node("perception_node", domain, PARAMS, keep=None),
         ]
-        client = StackClient(domain_id=DOMAIN_ID, name="parity_test")
+        client = StackClient(domain_id=domain, name="parity_test")
         try:
             names = ("sim_node", "perception_node")
 

@@ -111,6 +111,36 @@ def test_lockstep_step_service_and_stats(stack) -> None:
     assert client.stats["policy_node"]["commands"] > 0
 
 
+def test_inject_disturbance_example(stack) -> None:
+    """The console-script example calls /grasp/disturb; a refused request exits 1."""
+    client, children, alive, policy = stack
+    exe = str(Path(sys.executable).parent / "inject_disturbance")
+    env = contract.ros_env(DOMAINS[policy])
+    out = subprocess.run([exe, "push", "0", "0.3", "0", "--duration", "0.1"], env=env,
+                         capture_output=True, text=True, timeout=60)  # fmt: skip
+    assert out.returncode == 0, out.stdout + out.stderr
+    assert '"kind":"push"' in out.stdout and '"force"' in out.stdout, out.stdout
+    out = subprocess.run([exe, "force", "0", "0", "500", "--duration", "0.1"], env=env,
+                         capture_output=True, text=True, timeout=60)  # fmt: skip
+    assert out.returncode == 1 and "exceeds 100 N" in out.stderr, out.stdout + out.stderr
+
+
+def test_launch_file_matches_the_launcher() -> None:
+    """launch/grasp_stack.launch.py (full ROS installs) starts what grasp_launch starts."""
+    import ast
+
+    from grasp_msgs_py import launcher
+
+    src = (REPO / "src" / "grasp_msgs_py" / "launch" / "grasp_stack.launch.py").read_text()
+    tree = ast.parse(src)
+    nodes = next(ast.literal_eval(n.value) for n in ast.walk(tree) if isinstance(n, ast.Assign)
+                 and getattr(n.targets[0], "id", "") == "NODES")  # fmt: skip
+    assert tuple(nodes) == tuple((pkg, exe) for _, pkg, exe in launcher.NODES)
+    assert '"config", "stack.yaml"' in src
+    link = REPO / "src" / "grasp_msgs_py" / "config" / "stack.yaml"
+    assert link.resolve() == PARAMS.resolve(), "the installed stack.yaml must be config/stack.yaml"
+
+
 def test_launcher_demo_end_to_end() -> None:
     """`grasp_launch --headless --scenario demo --policy scripted`, as the README runs it."""
     cmd = [str(Path(sys.executable).parent / "grasp_launch"), "--headless", "--scenario", "demo",

@@ -18,12 +18,12 @@ import time
 from pathlib import Path
 
 import numpy as np
-from grasp_policy_node.scripted import ScriptedPolicy
-from grasp_sim_node import objects
-from grasp_sim_node.baseline import BaselineParams
 
 from grasp_learning import trial
 from grasp_learning.config import default_config
+from grasp_policy_node.scripted import ScriptedPolicy
+from grasp_sim_node import objects
+from grasp_sim_node.baseline import BaselineParams
 
 THRESHOLDS = (0.01, 0.02, 0.03, 0.05)  # m
 TORQUES = (1.0, 1.6, 2.4)  # N m (2.4 is the motors' limit)

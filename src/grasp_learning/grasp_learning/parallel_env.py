@@ -13,10 +13,10 @@ from multiprocessing.connection import Connection
 
 import gymnasium as gym
 import numpy as np
-from grasp_msgs_py import actions, obs_layout
 
 from grasp_learning.config import EnvConfig
 from grasp_learning.env import GraspVecEnv
+from grasp_msgs_py import actions, obs_layout
 
 
 def _worker(conn: Connection, n: int, cfg: EnvConfig, seed: int, offset: int) -> None:
@@ -46,8 +46,8 @@ class ParallelVecEnv:
         self.cfg = config
         self._seed = seed
         per = n_envs // n_workers
-        worker_cfg = EnvConfig.from_dict({**config.to_dict(),
-                                          "nthread": max(1, config.nthread // n_workers)})  # fmt: skip
+        threads = max(1, config.nthread // n_workers)
+        worker_cfg = EnvConfig.from_dict({**config.to_dict(), "nthread": threads})
         ctx = mp.get_context("spawn")  # a clean interpreter: no inherited threads or MuJoCo state
         self.conns, self.procs = [], []
         for w in range(n_workers):

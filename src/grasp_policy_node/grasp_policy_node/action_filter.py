@@ -10,6 +10,7 @@ with): it halves the step-to-step dither of a Gaussian policy while a command st
 from __future__ import annotations
 
 import numpy as np
+
 from grasp_msgs_py.actions import ACTION_SIZE
 from grasp_perception_node.filters import LowPass
 

@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 import torch
+
 from grasp_msgs_py import actions, obs_layout
 
 WEIGHTS = "policy.safetensors"
@@ -24,7 +25,9 @@ class PolicyLoadError(RuntimeError):
     pass
 
 
-def build_actor(obs_size: int, hidden: list[int], act_size: int, activation: str) -> torch.nn.Sequential:
+def build_actor(
+    obs_size: int, hidden: list[int], act_size: int, activation: str
+) -> torch.nn.Sequential:
     """The paper's actor: a fully connected network with two hidden layers (Fig. 2)."""
     act = {"tanh": torch.nn.Tanh, "relu": torch.nn.ReLU}[activation]
     layers: list[torch.nn.Module] = []

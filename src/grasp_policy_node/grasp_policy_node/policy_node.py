@@ -16,8 +16,12 @@ through the ActionFilter (as in training); at the first observation of a new epi
 the object info's reset stamp) the policy and filter restart, the filter at the episode's
 filter_start (the closing command of a key initial state). When no observation arrived for
 obs_timeout_s of ROS time (sim time under use_sim_time), the node holds still: it publishes,
-at hold_rate_hz, zero wrist velocities and the last finger targets. An observation of another
-layout version, or a malformed one, is logged (throttled), dropped and counted.
+at hold_rate_hz, zero wrist velocities and the last finger targets, stamped with the current
+time (they answer no cloud). A clock jump (over 10 hold periods at once, e.g. the simulator's
+atomic lift test) restarts that timeout instead of counting as a stall. An observation of
+another layout version, or a malformed one, is logged (throttled), dropped and counted; a
+repeated observation (same stamp, a lockstep simulator re-publishing its frame) gets the same
+command again.
 """
 
 from __future__ import annotations

@@ -8,6 +8,7 @@ exactly like the learned policy.
 from __future__ import annotations
 
 import numpy as np
+
 from grasp_msgs_py import actions, obs_layout
 from grasp_sim_node.baseline import BaselineController, BaselineParams
 

@@ -413,7 +413,8 @@ class GraspSim:
             if roi:
                 idx, valid = self.rig.roi_pixels(ci, pos[ids], rot, lo, hi)
             else:
-                idx = np.broadcast_to(np.arange(cam.width * cam.height), (k, cam.width * cam.height))
+                n_pix = cam.width * cam.height
+                idx = np.broadcast_to(np.arange(n_pix), (k, n_pix))
                 valid = np.ones(idx.shape, bool)
             vec = self.rig.dirs_world[ci][idx]  # (k, n, 3)
             dist, geom = self.batch.ray(

@@ -363,8 +363,12 @@ class SimNode(Node):
             if remaining <= 0.0:
                 if self.on_command:
                     self.counts["lockstep_republish"] += 1
-                    self._set_state("waiting", "no command answers the latest cloud "
-                                    f"(t = {self.t_ns / NS:.3f} s): re-publishing it")  # fmt: skip
+                    if self.counts["commands"] == 0:  # start-up: the others are not up yet
+                        self._set_state("waiting for the pipeline", "no command yet: "
+                                        "re-publishing the latest frame until one answers it")
+                    else:
+                        self._set_state("waiting", "no command answers the latest cloud "
+                                        f"(t = {self.t_ns / NS:.3f} s): re-publishing it")
                     self._publish_tick()
                     self._publish_clouds()
                 waited_since = time.monotonic()
@@ -521,7 +525,7 @@ class SimNode(Node):
             self._cmd = _Command(action, ns, self.t_ns)
             if ns == self._last_cloud_ns:
                 self._answered = True
-                if self._state == "waiting":
+                if self._state.startswith("waiting"):
                     self._set_state("running")
                 self._cond.notify_all()
 
@@ -616,6 +620,13 @@ class SimNode(Node):
         except services.RequestError as e:
             self.get_logger().error(f"/grasp/disturb refused: {e}")
             return services.fill_response(response, False, str(e))
+        try:
+            return self._disturb(req, response)
+        except Exception as e:  # noqa: BLE001 - a service must answer, not crash the node
+            self.get_logger().error(f"/grasp/disturb failed: {type(e).__name__}: {e}")
+            return services.fill_response(response, False, f"{type(e).__name__}: {e}")
+
+    def _disturb(self, req: services.DisturbRequest, response):
         with self._cond:
             sim = self.sim
             mass = float(sim.model.body_mass[sim.obj_body[sim.active[0]]])
@@ -647,6 +658,13 @@ class SimNode(Node):
         except services.RequestError as e:
             self.get_logger().error(f"/grasp/lift_test refused: {e}")
             return services.fill_response(response, False, str(e))
+        try:
+            return self._lift(req, response)
+        except Exception as e:  # noqa: BLE001 - a service must answer, not crash the node
+            self.get_logger().error(f"/grasp/lift_test failed: {type(e).__name__}: {e}")
+            return services.fill_response(response, False, f"{type(e).__name__}: {e}")
+
+    def _lift(self, req: services.LiftRequest, response):
         with self._cond:
             ep, sim = self.ep, self.sim
             if ep.finished:
