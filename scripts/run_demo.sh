@@ -9,6 +9,7 @@ cd "$REPO"
 bash scripts/setup.sh
 
 export ROS_AUTOMATIC_DISCOVERY_RANGE="${ROS_AUTOMATIC_DISCOVERY_RANGE:-LOCALHOST}"
+export ROS_DOMAIN_ID="${ROS_DOMAIN_ID:-42}"  # the demo's own domain, never the default 0
 export MUJOCO_GL="${MUJOCO_GL:-egl}"
 export PATH="$REPO/.venv/bin:$PATH"
 

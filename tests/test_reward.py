@@ -127,6 +127,7 @@ def test_default_config_is_the_paper_reward_with_extras_off():
         assert cfg.reward_scales[k] == w
     assert cfg.reward_scales["secured_contact"] == 0.0
     assert cfg.reward_scales["self_collision"] == 0.0
+    assert cfg.reward_scales["approach"] == 0.0
     with pytest.raises(ValueError, match="unknown reward terms"):
         EnvConfig.from_dict({"reward_scales": {"r9": 1.0}})
     with pytest.raises(ValueError, match="unknown environment config keys"):

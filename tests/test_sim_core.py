@@ -268,3 +268,16 @@ def test_keypoint_sites_match_numpy_kinematics(sim):
     kp, _ = hand.keypoints_world(q, wrist)
     np.testing.assert_allclose(sites, kp, atol=1e-9)
     np.testing.assert_allclose(d.site("palm").xpos, hand.palm_pose_world(wrist)[1], atol=1e-9)
+
+
+def test_optical_frame_points_are_depth_times_pixel_ray(sim):
+    sim.reset([0], [0], np.array([[0.3, 0.0]]))
+    cl = sim.cast(roi=False)
+    for cam in (0, 1):
+        xyz, sel = cl.optical(sim.rig, cam)
+        ray = sim.rig.dirs_opt[cam][cl.pixel[0, sel[0]]]  # z = 1 rays through the pixels
+        np.testing.assert_allclose(xyz[0, sel[0]], ray * cl.depth[0, sel[0], None], atol=1e-9)
+        assert np.allclose(xyz[0, sel[0], 2], cl.depth[0, sel[0]])  # z is the depth
+        img = sim.depth_image(0, cam)
+        np.testing.assert_allclose(img.ravel()[cl.pixel[0, sel[0]]], cl.depth[0, sel[0]],
+                                   rtol=1e-6)  # fmt: skip

@@ -23,6 +23,7 @@ PAPER_REWARD_SCALES = {
 EXTRA_REWARD_SCALES = {
     "secured_contact": 0.0,  # 1 while inner contacts on >= 2 parts incl. finger 3 or palm
     "self_collision": 0.0,  # -1 on the step that ends an episode by self-collision
+    "approach": 0.0,  # exp(-mean_i d_i / 0.1 m): a reach signal that lasts from 30 cm away
 }
 
 

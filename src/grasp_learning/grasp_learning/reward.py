@@ -20,6 +20,8 @@ from scipy.spatial import ConvexHull, QhullError
 
 from grasp_msgs_py import hand
 
+APPROACH_LENGTH = 0.1  # m, length scale of the extra approach term
+
 TERMS = (
     "reach",
     "align",
@@ -28,6 +30,7 @@ TERMS = (
     "object_speed",
     "secured_contact",
     "self_collision",
+    "approach",
 )
 
 
@@ -86,6 +89,8 @@ def reward_terms(x: RewardInputs) -> dict[str, np.ndarray]:
         "object_speed": speed,
         "secured_contact": x.secured_contacts.astype(float),
         "self_collision": -x.self_collision.astype(float),
+        # extra: a reach signal that does not fade with distance as r1's exp(-sum of 16 d) does
+        "approach": np.where(seen, np.exp(-x.d.mean(1) / APPROACH_LENGTH), 0.0),
     }
 
 

@@ -19,7 +19,8 @@ the same for full ROS installs):
 
 Exit code: 0 the scenario succeeded (demo: the lift test passed) and every node stopped
 cleanly; 1 the scenario ran but failed (e.g. the object was dropped); 2 the stack failed (a
-node did not start or died, a service timed out, a node exited with an error); 130 Ctrl-C.
+node did not start or died, a service timed out, a node exited with an error); 130 Ctrl-C
+(143 SIGTERM).
 """
 
 from __future__ import annotations
@@ -649,9 +650,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     children: list[Child] = []
     interrupted = threading.Event()
 
+    got_signal: list[int] = []
+
     def on_signal(signum: int, _frame: Any) -> None:
-        interrupted.set()
-        raise KeyboardInterrupt
+        if not got_signal:  # a second Ctrl-C while stopping must not cut the stop short
+            got_signal.append(signum)
+            interrupted.set()
+            raise KeyboardInterrupt
 
     old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
     client: StackClient | None = None
@@ -694,7 +699,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                 time.sleep(0.2)
     except KeyboardInterrupt:
         say("interrupted: stopping the stack")
-        rc = EXIT_INTERRUPTED
+        rc = 128 + (got_signal[0] if got_signal else signal.SIGINT)  # 130 Ctrl-C, 143 SIGTERM
     except StackError as e:
         say(f"ERROR: {e}")
         rc = EXIT_STACK
@@ -704,9 +709,9 @@ def main(argv: Sequence[str] | None = None) -> int:
                 client.close()
             except Exception:  # noqa: BLE001 - closing must not hide the result
                 pass
+        stop_children(children, args.stop_timeout, say)  # (a repeated Ctrl-C is ignored)
         for s, h in old.items():
             signal.signal(s, h)
-        stop_children(children, args.stop_timeout, say)
         bad = [c for c in children[:3] if c.returncode not in (0, None)]
         for c in bad:
             say(f"{c.label} exited with code {c.returncode}")

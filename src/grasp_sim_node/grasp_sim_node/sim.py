@@ -43,6 +43,12 @@ class Clouds:
     pixel: np.ndarray  # (E, M) int, row-major pixel index in that camera
     depth: np.ndarray  # (E, M) depth along the optical axis
 
+    def optical(self, rig: CameraRig, cam: int) -> tuple[np.ndarray, np.ndarray]:
+        """Camera `cam`'s points in its optical frame (E, M, 3) and which rows are its hits."""
+        sel = self.mask & (self.camera == cam)
+        xyz = (self.xyz - rig.origin[cam]) @ rig.rot[cam]
+        return np.where(sel[..., None], xyz, 0.0), sel
+
 
 @dataclass
 class ContactState:
