@@ -535,8 +535,12 @@ def print_summary(summary: dict, say: Callable[[str], None]) -> None:
     say(f"{lift['test']} test: {'SUCCESS' if lift['success'] else 'FAILED'} ({lift['reason']}): "
         f"held {lift['time_held']:.2f} s, clearance {lift['clearance'] * 100:.1f} cm"
         + (f", recovered {rec:.2f} s after the push" if rec is not None else ""))  # fmt: skip
-    say(f"took {summary['wall_s']:.1f} s wall for {summary['sim_s']:.1f} s of sim time "
-        f"(real-time factor {summary['sim_s'] / max(summary['wall_s'], 1e-9):.1f})")
+    lift_wall = float(lift.get("wall_s") or 0.0)
+    inter_wall = max(summary["wall_s"] - lift_wall, 1e-9)
+    rtf = lift["interaction_s"] / inter_wall
+    say(f"took {summary['wall_s']:.1f} s wall: {lift['interaction_s']:.2f} s of interaction "
+        f"(sim time) in {inter_wall:.1f} s (real-time factor {rtf:.1f}), then the "
+        f"{lift['test']} test's 10 s in {lift_wall:.1f} s")  # fmt: skip
 
 
 # --- command line ----------------------------------------------------------------------------

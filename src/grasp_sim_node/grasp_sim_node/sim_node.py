@@ -573,12 +573,10 @@ class SimNode(Node):
                       carried_vel=vel[None] if req.motion == "carried" else None)  # fmt: skip
             start.update(x=float(xy[0]), y=float(xy[1]), yaw=float(yaw),
                          velocity=None if vel is None else vel.tolist())
-            close_steps = 0
         else:
             ks = key_states.KEY_STARTS[req.initial_state](rng, spec)
             self.sim = sim
             key_states.reset_to(sim, 0, 0, ks)
-            close_steps = ks.close_steps
             if ks.close_steps:
                 filter_start = actions.to_normalised(np.zeros(3), ks.close_targets)
             start.update(x=float(ks.obj_xy[0]), y=float(ks.obj_xy[1]), yaw=float(ks.obj_yaw),
@@ -586,8 +584,9 @@ class SimNode(Node):
         self.dt = float(sim.dt)
         self.dt_ns = int(round(self.dt * NS))
         self.ctrl_sub = sim.cfg.n_substeps
-        # sim time stays monotonic: the new episode starts one period (+ any closing) later
-        self.t_ns += self.ctrl_sub * self.dt_ns * (1 + close_steps) if self.ep.index else 0
+        # sim time stays monotonic: the new episode starts one period after the last frame (a
+        # key start's closing motion is part of the reset, like the offline environment's)
+        self.t_ns += self.ctrl_sub * self.dt_ns if self.ep.index else 0
         self.ep = _Episode(index=index, start_ns=self.t_ns)
         self._cmd = None
         self._finger_targets = None
