@@ -281,3 +281,15 @@ def test_optical_frame_points_are_depth_times_pixel_ray(sim):
         img = sim.depth_image(0, cam)
         np.testing.assert_allclose(img.ravel()[cl.pixel[0, sel[0]]], cl.depth[0, sel[0]],
                                    rtol=1e-6)  # fmt: skip
+
+
+def test_baseline_defaults_are_the_committed_grid_search_best():
+    import json
+    from pathlib import Path
+
+    import grasp_sim_node
+
+    path = Path(grasp_sim_node.__file__).parent / "data" / "baseline_search.json"
+    best = json.loads(path.read_text())["best"]
+    p = BaselineParams()
+    assert (p.threshold, p.torque) == (best["threshold"], best["torque"])

@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 
 from grasp_learning import trial
-from grasp_learning.env import secured_contacts
 from grasp_msgs_py import hand
 from grasp_policy_node.scripted import ScriptedPolicy
 from grasp_sim_node import objects
+from grasp_sim_node.grasp_state import secured_contacts
 from grasp_sim_node.sim import ContactState
 
 
@@ -30,7 +30,7 @@ def contacts(parts: list[str]) -> ContactState:
     ],
 )  # fmt: skip
 def test_secured_contact_condition(parts, ok):
-    assert secured_contacts(contacts(parts))[0] == ok
+    assert secured_contacts(contacts(parts).inner_parts)[0] == ok
 
 
 def test_secured_needs_0_3_s_without_interruption():

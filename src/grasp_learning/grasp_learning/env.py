@@ -26,16 +26,10 @@ from grasp_perception_node.segmentation import rgb8
 from grasp_policy_node.action_filter import ActionFilter
 from grasp_sim_node import key_states
 from grasp_sim_node import objects as objmod
+from grasp_sim_node.grasp_state import secured_contacts
 from grasp_sim_node.object_spec import ObjectSpec
 from grasp_sim_node.placement import sample_placement
-from grasp_sim_node.sim import ContactState, GraspSim, SimConfig
-
-
-def secured_contacts(c: ContactState) -> np.ndarray:
-    """Inner contacts on >= 2 of {f1, f2, f3, palm}, one of them f3 or the palm (E,)."""
-    parts = c.inner_parts
-    opposing = parts[:, hand.GRASP_PARTS.index("f3")] | parts[:, hand.GRASP_PARTS.index("palm")]
-    return (parts.sum(1) >= 2) & opposing
+from grasp_sim_node.sim import GraspSim, SimConfig
 
 
 @dataclass
@@ -183,7 +177,7 @@ class GraspVecEnv:
         self.steps += 1
         res = self._perceive(np.arange(self.n_envs))
         c = sim.contacts()
-        secured = secured_contacts(c)
+        secured = secured_contacts(c.inner_parts)
         terms = reward.reward_terms(
             reward.RewardInputs(
                 d=res.d, v=res.v, normals=res.normals, keypoints=res.keypoints,
@@ -212,7 +206,7 @@ class GraspVecEnv:
         infos[e]["terminal_observation"] and their episode summary in infos[e]["episode"].
         """
         obs, rew, terminated, truncated, terms, c = self.advance(action)
-        secured = secured_contacts(c)
+        secured = secured_contacts(c.inner_parts)
         infos: list[dict] = []
         for e in range(self.n_envs):
             info = {f"r/{k}": float(v[e]) for k, v in terms.items()}

@@ -26,14 +26,12 @@ from typing import Protocol
 import numpy as np
 
 from grasp_learning.config import EnvConfig, default_config
-from grasp_learning.env import GraspVecEnv, secured_contacts
-from grasp_msgs_py import hand
+from grasp_learning.env import GraspVecEnv
 from grasp_sim_node import lift
+from grasp_sim_node.grasp_state import SECURE_HOLD, SECURE_SPEED, relative_speed, secured_contacts
 from grasp_sim_node.object_spec import ObjectSpec
 
 TASKS = ("static", "slide", "carried", "reactive", "close_fingers", "shallow_grasp")
-SECURE_SPEED = 0.01  # m/s
-SECURE_HOLD = 0.3  # s
 REACTIVE_DISTANCE = 0.02  # m, hand-object distance that triggers the reactive push
 REACTIVE_SPEED = 1.25  # m/s
 NOISE_SIGMA = 0.01  # m, Eq. 7
@@ -106,18 +104,6 @@ class GraspTracker:
         return float(sa - fa)
 
 
-def _relative_speed(env: GraspVecEnv) -> np.ndarray:
-    """Object centre-of-mass speed relative to the hand (rigidly moving wrist frame)."""
-    sim = env.sim
-    qvel_w = sim.qvel[:, sim.wrist_dadr]
-    wrist_pos = np.asarray(hand.HOME_WRIST) + sim.wrist_q()[:, :3]
-    com = sim.object_com()
-    omega = np.zeros((env.n_envs, 3))
-    omega[:, 2] = qvel_w[:, 3]
-    v_hand = qvel_w[:, :3] + np.cross(omega, com - wrist_pos)
-    return np.linalg.norm(sim.object_vel()[:, :3] - v_hand, axis=1)
-
-
 def _hand_object_distance(env: GraspVecEnv) -> np.ndarray:
     """True distance key points -> object surface (vertex sample), for the reactive trigger."""
     kp = env.last.keypoints
@@ -172,7 +158,7 @@ def run_trials(
         held_action[active] = act[active]
         obs, _, term, _, _, c = env.advance(act)
         t = (k + 1) * dt
-        ok = secured_contacts(c) & (_relative_speed(env) < SECURE_SPEED) & active
+        ok = secured_contacts(c.inner_parts) & (relative_speed(env.sim) < SECURE_SPEED) & active
         track.update(t, ok, c.outer & active)
         if task == "reactive" and (~pushed & active).any():
             near = _hand_object_distance(env) < REACTIVE_DISTANCE
@@ -219,7 +205,8 @@ def summarize(results: list[TrialResult]) -> dict:
         "recovered_fraction": (len(rec) / len(with_failure)) if with_failure else None,
         "recovery_time_mean": float(np.mean(rec)) if rec else None,
         "recovery_time_median": float(np.median(rec)) if rec else None,
-        "clean_reopen_success": float(np.mean([r.success and not r.outer_contact
-                                               for r in results])),  # fmt: skip
+        "clean_reopen_success": float(
+            np.mean([r.success and not r.outer_contact for r in results])
+        ),  # fmt: skip
         "outer_contact_fraction": float(np.mean([r.outer_contact for r in results])),
     }

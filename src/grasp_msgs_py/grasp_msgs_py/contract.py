@@ -45,11 +45,16 @@ KEYPOINT_MARKERS = f"{NAMESPACE}/keypoint_markers"
 COMMAND = f"{NAMESPACE}/command"
 CLOCK = "/clock"
 
-# --- services (all std_srvs/srv/Trigger: success + a message, JSON where there are details) ---
-SRV_RESET = f"{NAMESPACE}/reset"  # new episode; message: JSON of the object spec used
-SRV_DISTURB = f"{NAMESPACE}/disturb"  # push the object; message: JSON of the impulse
-SRV_LIFT_TEST = f"{NAMESPACE}/lift_test"  # lift at hand.LIFT_SPEED; success = object held
-SRV_STEP = f"{NAMESPACE}/step"  # lockstep: advance one policy period, publish, then answer
+# --- debug and episode topics (std_msgs/String JSON) -----------------------------------------
+OBJECT_INFO = f"{NAMESPACE}/object_info"  # latched: the episode's object, colour and start
+CONTACT_STATE = f"{NAMESPACE}/contact_state"  # per control step: contacts, secured flag
+STATS = "~/stats"  # per node: JSON of its counters, every stats_period_s (wall time)
+
+# --- services: typed arguments as rcl_interfaces/srv/SetParameters (see services.py) ---------
+SRV_RESET = f"{NAMESPACE}/reset"  # new episode: object, pose, seed, motion, initial state
+SRV_DISTURB = f"{NAMESPACE}/disturb"  # push, force for a duration, teleport
+SRV_LIFT_TEST = f"{NAMESPACE}/lift_test"  # the lift or shake test; reason: its JSON result
+SRV_STEP = f"{NAMESPACE}/step"  # std_srvs/Trigger, lockstep: advance one policy period
 
 TOPIC_TYPES: dict[str, str] = {
     JOINT_STATES: "sensor_msgs/msg/JointState",
@@ -63,9 +68,14 @@ TOPIC_TYPES: dict[str, str] = {
     KEYPOINT_MARKERS: "visualization_msgs/msg/MarkerArray",
     COMMAND: "sensor_msgs/msg/JointState",
     CLOCK: "rosgraph_msgs/msg/Clock",
+    OBJECT_INFO: "std_msgs/msg/String",
+    CONTACT_STATE: "std_msgs/msg/String",
 }
 SERVICE_TYPES: dict[str, str] = {
-    s: "std_srvs/srv/Trigger" for s in (SRV_RESET, SRV_DISTURB, SRV_LIFT_TEST, SRV_STEP)
+    SRV_RESET: "rcl_interfaces/srv/SetParameters",
+    SRV_DISTURB: "rcl_interfaces/srv/SetParameters",
+    SRV_LIFT_TEST: "rcl_interfaces/srv/SetParameters",
+    SRV_STEP: "std_srvs/srv/Trigger",
 }
 
 # --- frames (REP 103 / REP 105; see hand.py for the hand's own frames) -----------------------

@@ -79,6 +79,8 @@ TOPIC_QOS: dict[str, QoSProfile] = {
     contract.KEYPOINT_MARKERS: STATE_QOS,
     contract.COMMAND: COMMAND_QOS,
     contract.CLOCK: CLOCK_QOS,
+    contract.OBJECT_INFO: LATCHED_QOS,
+    contract.CONTACT_STATE: STATE_QOS,
 }
 
 

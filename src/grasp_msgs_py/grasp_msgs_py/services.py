@@ -43,17 +43,9 @@ from typing import Any
 
 from grasp_msgs_py import contract
 
-# --- names the node stack adds to the contract (std_msgs/String JSON, latched/debug) ---------
-OBJECT_INFO = f"{contract.NAMESPACE}/object_info"  # latched: the episode's object and start
-CONTACT_STATE = f"{contract.NAMESPACE}/contact_state"  # per control step: contacts, secured flag
-STATS = "~/stats"  # per node: JSON of its counters, every stats_period_s (wall time)
-
-SERVICE_TYPES: dict[str, str] = {
-    contract.SRV_RESET: "rcl_interfaces/srv/SetParameters",
-    contract.SRV_DISTURB: "rcl_interfaces/srv/SetParameters",
-    contract.SRV_LIFT_TEST: "rcl_interfaces/srv/SetParameters",
-    contract.SRV_STEP: "std_srvs/srv/Trigger",
-}
+# names defined in the contract, re-exported for the nodes
+OBJECT_INFO, CONTACT_STATE, STATS = contract.OBJECT_INFO, contract.CONTACT_STATE, contract.STATS
+SERVICE_TYPES = contract.SERVICE_TYPES
 
 # --- limits of the arguments -----------------------------------------------------------------
 X_RANGE = (-0.1, 0.8)  # m: object placements the cameras see and the wrist can reach

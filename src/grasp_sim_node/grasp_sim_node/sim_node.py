@@ -59,34 +59,10 @@ from std_srvs.srv import Trigger
 from grasp_msgs_py import actions, contract, hand, qos, services
 from grasp_msgs_py import convert as cv
 from grasp_sim_node import key_states, lift, placement
+from grasp_sim_node.grasp_state import SECURE_HOLD, SECURE_SPEED, relative_speed, secured_contacts
 from grasp_sim_node.sim import GraspSim
 
 NS = 1_000_000_000
-# The trial runner's secured-grasp definition (grasp_learning.trial, grasp_learning.env
-# .secured_contacts): inner contacts on >= 2 of f1, f2, f3, palm, one of them f3 or the palm,
-# and the object's speed relative to the hand below SECURE_SPEED, both held for SECURE_HOLD.
-# (Repeated here so the simulator package does not depend on the learning package; a test
-# checks both agree.)
-SECURE_SPEED = 0.01  # m/s
-SECURE_HOLD = 0.3  # s
-
-
-def secured_contacts(inner_parts: np.ndarray) -> np.ndarray:
-    """(E,) bool from ContactState.inner_parts (E, 4) in hand.GRASP_PARTS order."""
-    f3 = inner_parts[:, hand.GRASP_PARTS.index("f3")]
-    palm = inner_parts[:, hand.GRASP_PARTS.index("palm")]
-    return (inner_parts.sum(1) >= 2) & (f3 | palm)
-
-
-def relative_speed(sim: GraspSim) -> np.ndarray:
-    """Object centre-of-mass speed relative to the (rigidly moving) wrist frame (E,)."""
-    qvel_w = sim.qvel[:, sim.wrist_dadr]
-    wrist_pos = np.asarray(hand.HOME_WRIST) + sim.wrist_q()[:, :3]
-    com = sim.object_com()
-    omega = np.zeros((sim.n_envs, 3))
-    omega[:, 2] = qvel_w[:, 3]
-    v_hand = qvel_w[:, :3] + np.cross(omega, com - wrist_pos)
-    return np.linalg.norm(sim.object_vel()[:, :3] - v_hand, axis=1)
 
 
 def _yaw_quat(yaw: float) -> np.ndarray:
@@ -135,37 +111,104 @@ class SimNode(Node):
     def __init__(self, **kwargs) -> None:
         super().__init__("sim_node", **kwargs)
         p = self.declare_parameter
-        p("object", "cube", _descriptor(
-            "object of the first episode: a name known to grasp_sim_node.objects or a mesh path"))
-        p("seed", 0, _descriptor(
-            "base seed: episode k without its own seed samples from default_rng([seed, k])"))
-        p("real_time_factor", 1.0, _descriptor(
-            "sim seconds per wall second (0: as fast as possible); a cap in lockstep",
-            read_only=False, lo=0.0, hi=1000.0))
-        p("lockstep", False, _descriptor(
-            "advance one control period per /grasp/step call (or per answering command)"))
-        p("lockstep_on_command", False, _descriptor(
-            "with lockstep: a command answering the latest cloud also advances one period"))
-        p("lockstep_wait_s", 0.5, _descriptor(
-            "lockstep: re-publish the latest frame when no command answers it within this "
-            "(wall s)", read_only=False, lo=0.01, hi=3600.0))
-        p("cloud_rate_hz", contract.CLOUD_RATE_HZ, _descriptor(
-            "camera cloud rate (sim Hz); clouds come at control-period ends, so at most 25",
-            lo=0.1, hi=1000.0))
-        p("joint_state_rate_hz", contract.JOINT_STATE_RATE_HZ, _descriptor(
-            "rate of /joint_states, poses and /clock (sim Hz), rounded to a divisor of the "
-            "control period", lo=1.0, hi=500.0))
-        p("command_timeout_s", 0.5, _descriptor(
-            "watchdog: zero the wrist velocities and hold the fingers when the newest command "
-            "is older than this (sim s)", read_only=False, lo=0.001, hi=3600.0))
-        p("full_frame_clouds", False, _descriptor(
-            "cast every pixel (organised clouds) instead of only the object's image region; "
-            "the object's points are identical either way"))
-        p("stats_period_s", 2.0, _descriptor(
-            "period of ~/stats (wall s)", lo=0.1, hi=3600.0))
-        p("log_throttle_s", 2.0, _descriptor(
-            "the same kind of bad input is logged at most once per this (wall s)",
-            read_only=False, lo=0.0, hi=3600.0))
+        p(
+            "object",
+            "cube",
+            _descriptor(
+                "object of the first episode: a name known to grasp_sim_node.objects or a mesh path"
+            ),
+        )
+        p(
+            "seed",
+            0,
+            _descriptor(
+                "base seed: episode k without its own seed samples from default_rng([seed, k])"
+            ),
+        )
+        p(
+            "real_time_factor",
+            1.0,
+            _descriptor(
+                "sim seconds per wall second (0: as fast as possible); a cap in lockstep",
+                read_only=False,
+                lo=0.0,
+                hi=1000.0,
+            ),
+        )
+        p(
+            "lockstep",
+            False,
+            _descriptor(
+                "advance one control period per /grasp/step call (or per answering command)"
+            ),
+        )
+        p(
+            "lockstep_on_command",
+            False,
+            _descriptor(
+                "with lockstep: a command answering the latest cloud also advances one period"
+            ),
+        )
+        p(
+            "lockstep_wait_s",
+            0.5,
+            _descriptor(
+                "lockstep: re-publish the latest frame when no command answers it within this "
+                "(wall s)",
+                read_only=False,
+                lo=0.01,
+                hi=3600.0,
+            ),
+        )
+        p(
+            "cloud_rate_hz",
+            contract.CLOUD_RATE_HZ,
+            _descriptor(
+                "camera cloud rate (sim Hz); clouds come at control-period ends, so at most 25",
+                lo=0.1,
+                hi=1000.0,
+            ),
+        )
+        p(
+            "joint_state_rate_hz",
+            contract.JOINT_STATE_RATE_HZ,
+            _descriptor(
+                "rate of /joint_states, poses and /clock (sim Hz), rounded to a divisor of the "
+                "control period",
+                lo=1.0,
+                hi=500.0,
+            ),
+        )
+        p(
+            "command_timeout_s",
+            0.5,
+            _descriptor(
+                "watchdog: zero the wrist velocities and hold the fingers when the newest command "
+                "is older than this (sim s)",
+                read_only=False,
+                lo=0.001,
+                hi=3600.0,
+            ),
+        )
+        p(
+            "full_frame_clouds",
+            False,
+            _descriptor(
+                "cast every pixel (organised clouds) instead of only the object's image region; "
+                "the object's points are identical either way"
+            ),
+        )
+        p("stats_period_s", 2.0, _descriptor("period of ~/stats (wall s)", lo=0.1, hi=3600.0))
+        p(
+            "log_throttle_s",
+            2.0,
+            _descriptor(
+                "the same kind of bad input is logged at most once per this (wall s)",
+                read_only=False,
+                lo=0.0,
+                hi=3600.0,
+            ),
+        )
         g = lambda n: self.get_parameter(n).value  # noqa: E731
         self.rtf = float(g("real_time_factor"))
         self.lockstep = bool(g("lockstep"))
@@ -364,11 +407,16 @@ class SimNode(Node):
                 if self.on_command:
                     self.counts["lockstep_republish"] += 1
                     if self.counts["commands"] == 0:  # start-up: the others are not up yet
-                        self._set_state("waiting for the pipeline", "no command yet: "
-                                        "re-publishing the latest frame until one answers it")
+                        self._set_state(
+                            "waiting for the pipeline",
+                            "no command yet: re-publishing the latest frame until one answers it",
+                        )
                     else:
-                        self._set_state("waiting", "no command answers the latest cloud "
-                                        f"(t = {self.t_ns / NS:.3f} s): re-publishing it")
+                        self._set_state(
+                            "waiting",
+                            "no command answers the latest cloud "
+                            f"(t = {self.t_ns / NS:.3f} s): re-publishing it",
+                        )
                     self._publish_tick()
                     self._publish_clouds()
                 waited_since = time.monotonic()
@@ -415,8 +463,11 @@ class SimNode(Node):
         sim, stamp = self.sim, cv.stamp_from_ns(self.t_ns)
         self.pub_clock.publish(ClockMsg(clock=stamp))
         eff = sim.qfrc[0, sim.js_dadr]
-        self.pub_js.publish(cv.joint_state_to_msg(
-            hand.ALL_JOINTS, sim.qpos[0, sim.js_qadr], sim.qvel[0, sim.js_dadr], eff, stamp))
+        self.pub_js.publish(
+            cv.joint_state_to_msg(
+                hand.ALL_JOINTS, sim.qpos[0, sim.js_qadr], sim.qvel[0, sim.js_dadr], eff, stamp
+            )
+        )
         _, pos = sim.palm_pose()
         yaw = float(sim.qpos[0, sim.wrist_qadr[3]])
         self.pub_palm.publish(cv.pose_to_msg(pos[0], _yaw_quat(yaw), contract.WORLD_FRAME, stamp))
@@ -556,8 +607,13 @@ class SimNode(Node):
         start: dict = {"initial_state": req.initial_state, "motion": req.motion}
         if req.initial_state == "normal":
             if req.x is not None:
-                why = services.clear_of_hand(req.x, req.y, placement.footprint_radius(spec),
-                                             placement.HAND_FOOTPRINT, placement.MIN_DISTANCE)
+                why = services.clear_of_hand(
+                    req.x,
+                    req.y,
+                    placement.footprint_radius(spec),
+                    placement.HAND_FOOTPRINT,
+                    placement.MIN_DISTANCE,
+                )
                 if why:
                     raise services.RequestError(why)
             pl = placement.sample_placement(rng, spec, req.motion)
@@ -571,16 +627,25 @@ class SimNode(Node):
             sim.reset([0], [0], xy[None], obj_yaw=[yaw],
                       obj_vel=vel[None] if req.motion == "slide" else None,
                       carried_vel=vel[None] if req.motion == "carried" else None)  # fmt: skip
-            start.update(x=float(xy[0]), y=float(xy[1]), yaw=float(yaw),
-                         velocity=None if vel is None else vel.tolist())
+            start.update(
+                x=float(xy[0]),
+                y=float(xy[1]),
+                yaw=float(yaw),
+                velocity=None if vel is None else vel.tolist(),
+            )
         else:
             ks = key_states.KEY_STARTS[req.initial_state](rng, spec)
             self.sim = sim
             key_states.reset_to(sim, 0, 0, ks)
             if ks.close_steps:
                 filter_start = actions.to_normalised(np.zeros(3), ks.close_targets)
-            start.update(x=float(ks.obj_xy[0]), y=float(ks.obj_xy[1]), yaw=float(ks.obj_yaw),
-                         velocity=None, wrist=ks.wrist.tolist())
+            start.update(
+                x=float(ks.obj_xy[0]),
+                y=float(ks.obj_xy[1]),
+                yaw=float(ks.obj_yaw),
+                velocity=None,
+                wrist=ks.wrist.tolist(),
+            )
         self.dt = float(sim.dt)
         self.dt_ns = int(round(self.dt * NS))
         self.ctrl_sub = sim.cfg.n_substeps
@@ -703,8 +768,11 @@ class SimNode(Node):
             self._publish_tick()
             self._update_contacts(0.0)
             self._publish_clouds()
-            self._set_state("finished", f"lift test {'passed' if res.success else 'failed'} "
-                            f"({res.reason}); commands are ignored until {contract.SRV_RESET}")
+            self._set_state(
+                "finished",
+                f"lift test {'passed' if res.success else 'failed'} "
+                f"({res.reason}); commands are ignored until {contract.SRV_RESET}",
+            )
             self._cond.notify_all()
         return services.fill_response(response, True, out)
 
@@ -725,8 +793,11 @@ class SimNode(Node):
                 self._cond.wait(timeout=left)
             ok = self._steps_done >= target
             response.success = ok
-            response.message = json.dumps({"stamp": self.t_ns / NS, "t": self._ep_s(),
-                                           "episode": self.ep.index}) if ok else "step timed out"
+            response.message = (
+                json.dumps({"stamp": self.t_ns / NS, "t": self._ep_s(), "episode": self.ep.index})
+                if ok
+                else "step timed out"
+            )
         return response
 
     # ------------------------------------------------------------------ shutdown
