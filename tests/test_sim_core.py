@@ -166,6 +166,10 @@ def _baseline_episode(sim: GraspSim, params: BaselineParams, steps: int = 200) -
 def test_baseline_grasps_cube_and_passes_lift(sim):
     sim.reset([0], [0], np.array([[0.3, 0.05]]), obj_yaw=[0.2])
     _baseline_episode(sim, BaselineParams(threshold=0.03, torque=1.6))
+    # the cameras still see the object while the hand encloses it
+    cl = sim.cast()
+    seen = cl.mask[0] & (sim.model.geom_bodyid[np.maximum(cl.geom[0], 0)] == sim.obj_body[0])
+    assert sim.contacts().links[0] >= 2 and seen.sum() >= 60, seen.sum()
     res = lift.lift_test(sim)[0]
     assert res.success, res
     assert res.clearance > 0.1
@@ -293,3 +297,25 @@ def test_baseline_defaults_are_the_committed_grid_search_best():
     best = json.loads(path.read_text())["best"]
     p = BaselineParams()
     assert (p.threshold, p.torque) == (best["threshold"], best["torque"])
+
+
+def test_camera_points_lie_on_a_mesh_objects_surface():
+    import open3d as o3d
+
+    apple = objects.load_object("013_apple")
+    sim = GraspSim([apple], n_envs=1)
+    sim.reset([0], [0], np.array([[0.3, -0.1]]), obj_yaw=[1.0])
+    cl = sim.cast()
+    sel = cl.mask[0] & (sim.model.geom_bodyid[np.maximum(cl.geom[0], 0)] == sim.obj_body[0])
+    assert sel.sum() > 50
+    pos, quat = sim.object_pose()
+    w, x, y, z = quat[0]
+    r = np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+                  [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+                  [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])  # fmt: skip
+    local = (cl.xyz[0, sel] - pos[0]) @ r
+    scene = o3d.t.geometry.RaycastingScene()
+    scene.add_triangles(o3d.core.Tensor(apple.visual_vertices.astype(np.float32)),
+                        o3d.core.Tensor(apple.visual_faces.astype(np.uint32)))  # fmt: skip
+    dist = scene.compute_distance(o3d.core.Tensor(local.astype(np.float32))).numpy()
+    assert dist.max() < 1e-3, dist.max()
