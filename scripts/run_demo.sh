@@ -13,11 +13,7 @@ export ROS_DOMAIN_ID="${ROS_DOMAIN_ID:-42}"  # the demo's own domain, never the 
 export MUJOCO_GL="${MUJOCO_GL:-egl}"
 export PATH="$REPO/.venv/bin:$PATH"
 
-# grasp_launch (grasp_msgs_py.launcher) reads the default parameter file itself; until the
-# launcher module exists, fall back to the scripted baseline demo.
-if .venv/bin/python -c 'import grasp_msgs_py.launcher' 2>/dev/null; then
-    exec grasp_launch --headless "$@"
-else
-    echo "[demo] grasp_launch not available yet: running python -m grasp_sim_node.baseline_demo" >&2
-    exec .venv/bin/python -m grasp_sim_node.baseline_demo "$@"
-fi
+# The three nodes as separate processes with config/stack.yaml: a carried object, a push through
+# /grasp/disturb once the hand is close, a secured re-grasp, the lift test through /grasp/lift_test.
+# The learned policy in models/ppo_grasp is used when present, else the scripted baseline.
+exec grasp_launch --headless --scenario demo "$@"
