@@ -46,13 +46,6 @@ class ObjectSpec:
     def bound_hi(self) -> np.ndarray:
         return self.visual_vertices.max(axis=0)
 
-    @functools.cached_property
-    def box_corners(self) -> np.ndarray:
-        """The 8 corners (8, 3) of the body-frame axis-aligned bounding box of the surface."""
-        lo, hi = self.visual_vertices.min(axis=0), self.visual_vertices.max(axis=0)
-        return np.array([[(lo, hi)[i][0], (lo, hi)[j][1], (lo, hi)[k][2]]
-                         for i in (0, 1) for j in (0, 1) for k in (0, 1)])  # fmt: skip
-
     @property
     def radius(self) -> float:
         """Radius of the bounding sphere about `bound_center`."""

@@ -357,21 +357,6 @@ class GraspSim:
     def palm_pose(self) -> tuple[np.ndarray, np.ndarray]:
         return hand.palm_pose_world(self.wrist_q())
 
-    def object_bounds(self) -> tuple[np.ndarray, np.ndarray]:
-        """World bounding-sphere centre (E, 3) and radius (E,) of each active object."""
-        pos, quat = self.object_pose()
-        c = np.array([self.objects[i].bound_center for i in self.active])
-        r = np.array([self.objects[i].radius for i in self.active])
-        return pos + _rotate(quat, c), r
-
-    def object_box_corners(self) -> np.ndarray:
-        """World corners (E, 8, 3) of each active object's body-frame bounding box."""
-        pos, quat = self.object_pose()
-        corners = np.array([self.objects[i].box_corners for i in self.active])  # (E, 8, 3)
-        return pos[:, None] + _rotate(
-            np.broadcast_to(quat[:, None], corners.shape[:2] + (4,)), corners
-        )
-
     def object_vertices_world(self, env: int) -> np.ndarray:
         pos, quat = self.object_pose()
         v = self.objects[self.active[env]].visual_vertices
