@@ -397,7 +397,7 @@ class GraspSim:
         per_cam = []
         if roi:
             pos, quat = self.object_pose()
-            rot = _quat_to_mat(quat[ids])
+            rot = quat_to_mat(quat[ids])
             lo = np.array([self.objects[i].bound_lo for i in self.active[ids]])
             hi = np.array([self.objects[i].bound_hi for i in self.active[ids]])
         for ci, cam in enumerate(self.rig.cameras):
@@ -441,7 +441,7 @@ class GraspSim:
         return self.batch.get_data(env)
 
 
-def _quat_to_mat(quat: np.ndarray) -> np.ndarray:
+def quat_to_mat(quat: np.ndarray) -> np.ndarray:
     """Rotation matrices (..., 3, 3) of unit quaternions (..., 4) w x y z."""
     w, x, y, z = np.moveaxis(np.asarray(quat, float), -1, 0)
     return np.stack(
