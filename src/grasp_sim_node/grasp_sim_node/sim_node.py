@@ -260,9 +260,15 @@ class SimNode(Node):
         self.pub_stats = self.create_publisher(String, services.STATS, qos.STATE_QOS)
         self.create_subscription(JointState, contract.COMMAND, self._on_command,
                                  t[contract.COMMAND])  # fmt: skip
-        self.create_service(SetParameters, contract.SRV_RESET, self._srv_reset)
-        self.create_service(SetParameters, contract.SRV_DISTURB, self._srv_disturb)
-        self.create_service(SetParameters, contract.SRV_LIFT_TEST, self._srv_lift)
+        for name, parse, handle in (
+            (contract.SRV_RESET, services.parse_reset, self._reset_response),
+            (contract.SRV_DISTURB, services.parse_disturb, self._disturb),
+            (contract.SRV_LIFT_TEST, services.parse_lift, self._lift),
+        ):
+            self.create_service(
+                SetParameters, name,
+                lambda rq, rs, n=name, p=parse, h=handle: self._serve(n, p, h, rq, rs),
+            )  # fmt: skip
         self.create_service(Trigger, contract.SRV_STEP, self._srv_step)
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(float(g("stats_period_s")), self._publish_stats, clock=steady)
@@ -581,18 +587,22 @@ class SimNode(Node):
                 self._cond.notify_all()
 
     # ------------------------------------------------------------------ services
-    def _srv_reset(self, request, response):
+    def _serve(self, name: str, parse, handle, request, response):
+        """Parse a typed-argument request and run its handler. A refused or failing request
+        gets successful=false with the reason (and changes nothing); the node never crashes."""
         try:
-            args = services.args_from_parameters(request.parameters)
-            req = services.parse_reset(args)
-            with self._cond:
-                info = self._reset(req)
+            req = parse(services.args_from_parameters(request.parameters))
+            return handle(req, response)
         except services.RequestError as e:
-            self.get_logger().error(f"/grasp/reset refused: {e}")
+            self.get_logger().error(f"{name} refused: {e}")
             return services.fill_response(response, False, str(e))
         except Exception as e:  # noqa: BLE001 - e.g. an object that fails to load
-            self.get_logger().error(f"/grasp/reset failed: {type(e).__name__}: {e}")
+            self.get_logger().error(f"{name} failed: {type(e).__name__}: {e}")
             return services.fill_response(response, False, f"{type(e).__name__}: {e}")
+
+    def _reset_response(self, req: services.ResetRequest, response):
+        with self._cond:
+            info = self._reset(req)
         return services.fill_response(response, True, info)
 
     def _reset(self, req: services.ResetRequest) -> dict:
@@ -678,22 +688,10 @@ class SimNode(Node):
         self._cond.notify_all()
         return info
 
-    def _srv_disturb(self, request, response):
-        try:
-            req = services.parse_disturb(services.args_from_parameters(request.parameters))
-        except services.RequestError as e:
-            self.get_logger().error(f"/grasp/disturb refused: {e}")
-            return services.fill_response(response, False, str(e))
-        try:
-            return self._disturb(req, response)
-        except Exception as e:  # noqa: BLE001 - a service must answer, not crash the node
-            self.get_logger().error(f"/grasp/disturb failed: {type(e).__name__}: {e}")
-            return services.fill_response(response, False, f"{type(e).__name__}: {e}")
-
     def _disturb(self, req: services.DisturbRequest, response):
         with self._cond:
             sim = self.sim
-            mass = float(sim.model.body_mass[sim.obj_body[sim.active[0]]])
+            mass = float(sim.obj_mass[sim.active[0]])
             out = {**req.as_dict(), "episode": self.ep.index, "stamp": self.t_ns / NS,
                    "t": self._ep_s(), "mass": mass}  # fmt: skip
             if req.kind == "push":
@@ -715,18 +713,6 @@ class SimNode(Node):
             ep.hold_s, ep.secured, ep.secured_at_ns = 0.0, False, None
         self.get_logger().info(f"disturbance at t = {out['t']:.2f} s: {req.as_dict()}")
         return services.fill_response(response, True, out)
-
-    def _srv_lift(self, request, response):
-        try:
-            req = services.parse_lift(services.args_from_parameters(request.parameters))
-        except services.RequestError as e:
-            self.get_logger().error(f"/grasp/lift_test refused: {e}")
-            return services.fill_response(response, False, str(e))
-        try:
-            return self._lift(req, response)
-        except Exception as e:  # noqa: BLE001 - a service must answer, not crash the node
-            self.get_logger().error(f"/grasp/lift_test failed: {type(e).__name__}: {e}")
-            return services.fill_response(response, False, f"{type(e).__name__}: {e}")
 
     def _lift(self, req: services.LiftRequest, response):
         with self._cond:
