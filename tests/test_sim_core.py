@@ -319,3 +319,51 @@ def test_camera_points_lie_on_a_mesh_objects_surface():
                         o3d.core.Tensor(apple.visual_faces.astype(np.uint32)))  # fmt: skip
     dist = scene.compute_distance(o3d.core.Tensor(local.astype(np.float32))).numpy()
     assert dist.max() < 1e-3, dist.max()
+
+
+def _shallow_grasp_sim(names: list[str]) -> GraspSim:
+    """One env per object, each held at the finger tips (the hand hides part of it)."""
+    from grasp_sim_node import key_states
+
+    specs = [objects.load_object(n) for n in names]
+    sim = GraspSim(specs, n_envs=len(specs))
+    for e, spec in enumerate(specs):
+        ks = key_states.shallow_grasp(np.random.default_rng(e), spec)
+        key_states.reset_to(sim, e, e, ks)
+    return sim
+
+
+def test_hybrid_cast_matches_mujoco_casting_everything():
+    """Embree on the object + MuJoCo on the hand and ground = MuJoCo's mj_ray on all of it."""
+    from grasp_sim_node.sim import RAY_GROUPS
+
+    sim = _shallow_grasp_sim(["cube", "005_tomato_soup_can", "006_mustard_bottle"])
+    full = sim.cast(roi=False)
+    everything = RAY_GROUPS.copy()
+    everything[1] = 1  # the objects' visual meshes too
+    for c, dirs in enumerate(sim.rig.dirs_world):
+        sel = full.camera[0] == c
+        dist, geom = sim.batch.ray(sim.rig.origin[c], dirs, geomgroup=everything)
+        same = full.geom[:, sel] == geom
+        assert same.mean() > 0.999, same.mean()  # at most a few edge-grazing rays differ
+        hit = same & (geom >= 0)
+        on_obj = hit & np.isin(geom, sim.obj_vis_geom)
+        assert on_obj.sum(1).min() > 30  # every env sees its object, hand around it or not
+        np.testing.assert_allclose(full.depth[:, sel][hit], dist[hit], atol=1e-5)
+
+
+def test_roi_cast_equals_full_frame_around_held_mesh_objects():
+    sim = _shallow_grasp_sim(["005_tomato_soup_can", "006_mustard_bottle", "013_apple"])
+    roi, full = sim.cast(roi=True), sim.cast(roi=False)
+    assert roi.mask.shape[1] < full.mask.shape[1] / 10
+    for e in range(sim.n_envs):
+        key = []
+        for c in (roi, full):
+            sel = c.mask[e] & (c.geom[e] == sim.obj_vis_geom[e])
+            order = np.lexsort((c.pixel[e, sel], c.camera[e, sel]))
+            key.append(np.c_[c.camera[e, sel], c.pixel[e, sel], c.xyz[e, sel]][order])
+        assert len(key[0]) > 30
+        np.testing.assert_array_equal(key[0], key[1])
+    # the ROI keeps the hand where it hides the object (and nothing else: fewer points)
+    assert (roi.mask & ~np.isin(roi.geom, sim.obj_vis_geom)).any()
+    assert roi.mask.sum() < full.mask.sum() / 10

@@ -50,21 +50,28 @@ class RewardInputs:
     self_collision: np.ndarray  # (E,) bool
 
 
+HULL_BOX_MARGIN = 1e-3  # m: points farther outside the key points' box are outside the hull
+
+
 def enclosed_fraction(keypoints: np.ndarray, dense: np.ndarray, mask: np.ndarray) -> np.ndarray:
-    """r3: fraction of each env's object points inside the convex hull of its key points."""
+    """r3: fraction of each env's object points inside the convex hull of its key points.
+
+    Only the points inside the key points' bounding box (1 mm wider) can be inside the hull,
+    so the hull is built only for the envs that have such points (the hand near the object).
+    """
     out = np.zeros(len(keypoints))
-    for e in range(len(keypoints)):
-        n = int(mask[e].sum())
-        if n == 0:
-            continue
+    lo = keypoints.min(1, keepdims=True) - HULL_BOX_MARGIN
+    hi = keypoints.max(1, keepdims=True) + HULL_BOX_MARGIN
+    cand = mask & ((dense >= lo) & (dense <= hi)).all(-1)  # (E, M)
+    for e in np.flatnonzero(cand.any(1)):
         try:
             hull = ConvexHull(keypoints[e], qhull_options="QJ")
         except QhullError:
             continue
-        pts = dense[e][mask[e]]
+        pts = dense[e][cand[e]]
         eq = hull.equations  # outward normals: inside iff n . p + c <= 0 for every facet
         inside = (pts @ eq[:, :3].T + eq[:, 3] <= 1e-9).all(1)
-        out[e] = inside.mean()
+        out[e] = inside.sum() / mask[e].sum()
     return out
 
 

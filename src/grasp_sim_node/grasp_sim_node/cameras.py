@@ -76,6 +76,11 @@ class CameraRig:
         self.origin = [np.asarray(c.pos, float) for c in cameras]
         self.dirs_opt = [c.pixel_dirs_optical() for c in cameras]
         self.dirs_world = [d @ r.T for d, r in zip(self.dirs_opt, self.rot, strict=True)]
+        # all cameras' rays in one table: camera c's pixel p is row first_ray[c] + p
+        self.dirs_all = np.concatenate(self.dirs_world)
+        self.dirs_all32 = self.dirs_all.astype(np.float32)
+        self.first_ray = np.cumsum([0] + [len(d) for d in self.dirs_world])[:-1]
+        self.origins = np.stack(self.origin)
 
     def project(self, cam: int, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Pixel coordinates (..., 2) of world points (..., 3) and whether each is in front."""
@@ -90,40 +95,66 @@ class CameraRig:
     def roi_pixels(
         self, cam: int, center: np.ndarray, rot: np.ndarray, lo: np.ndarray, hi: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray]:
-        """Pixels whose rays enter each environment's oriented box, padded: (idx, valid) (E, n).
+        """`roi_rays` padded: pixel indices and which are real, (idx, valid) (E, n)."""
+        env, pix = self.roi_rays(cam, center, rot, lo, hi)
+        count = np.bincount(env, minlength=len(center))
+        n = max(int(count.max()), 1)
+        slot = np.arange(len(env)) - (np.cumsum(count) - count)[env]
+        idx = np.zeros((len(center), n), dtype=np.int64)
+        idx[env, slot] = pix
+        return idx, np.arange(n)[None] < count[:, None]
+
+    def roi_rays(
+        self, cam: int, center: np.ndarray, rot: np.ndarray, lo: np.ndarray, hi: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Pixels whose rays enter each environment's oriented box, flat: (env, pixel) (n,).
 
         The box of environment e spans [lo[e], hi[e]] in a frame at center[e] rotated by
-        rot[e] (world from box). Its corners' image rectangle gives the candidates; an exact
-        ray-box (slab) test keeps those whose ray enters the box: every ray that can hit the
-        object inside it. A box reaching behind the camera gets every pixel as a candidate.
+        rot[e] (world from box): every ray that can hit the object inside it passes through
+        it. A convex box in front of the camera projects to the convex hull of its corners'
+        pixels, and a pixel row meets that hull in the chord between the extreme crossings of
+        the 28 segments joining the corners; the pixels of those chords (a hair wider, so float
+        rounding can only add pixels) are returned env by env, each in row-major order. A box
+        reaching behind the camera gets every pixel.
         """
         c = self.cameras[cam]
-        signs = np.array([[i, j, k] for i in (0, 1) for j in (0, 1) for k in (0, 1)])
-        local = np.where(signs[None] == 1, hi[:, None], lo[:, None])  # (E, 8, 3)
-        corners = center[:, None] + np.einsum("eij,ekj->eki", rot, local)
+        local = np.where(_CORNER_SIGNS[None] == 1, hi[:, None], lo[:, None])  # (E, 8, 3)
+        corners = center[:, None] + local @ np.swapaxes(rot, 1, 2)
         uv, front = self.project(cam, corners)
         ok = front.all(1)
-        u0 = np.where(ok, np.floor(uv[..., 0].min(1)) - 1, 0).clip(0, c.width - 1).astype(int)
-        u1 = np.where(ok, np.ceil(uv[..., 0].max(1)) + 1, c.width - 1).clip(0, c.width - 1)
-        v0 = np.where(ok, np.floor(uv[..., 1].min(1)) - 1, 0).clip(0, c.height - 1).astype(int)
-        v1 = np.where(ok, np.ceil(uv[..., 1].max(1)) + 1, c.height - 1).clip(0, c.height - 1)
-        w = (u1.astype(int) - u0 + 1).max()
-        h = (v1.astype(int) - v0 + 1).max()
-        du, dv = np.meshgrid(np.arange(w), np.arange(h))
-        u = u0[:, None] + du.ravel()[None]
-        v = v0[:, None] + dv.ravel()[None]
-        cand = (u <= u1[:, None]) & (v <= v1[:, None])
-        pix = np.minimum(v, c.height - 1) * c.width + np.minimum(u, c.width - 1)
-        d = np.einsum("eji,epj->epi", rot, self.dirs_world[cam][pix])  # box frame
-        o = np.einsum("eji,ej->ei", rot, self.origin[cam][None] - center)[:, None]
+        uv = np.where(ok[:, None, None], uv, 0.0)
+        v0 = np.where(ok, np.floor(uv[..., 1].min(1) - _EPS), 0).clip(0, c.height - 1)
+        v1 = np.where(ok, np.ceil(uv[..., 1].max(1) + _EPS), c.height - 1).clip(0, c.height - 1)
+        h = int((v1 - v0).max()) + 1
+        rows = v0[:, None] + np.arange(h)  # (E, h) candidate rows
+        # each segment's crossing of each row: (E, 28, h)
+        pa, pb = uv[:, _PAIR_A], uv[:, _PAIR_B]  # (E, 28, 2)
+        va, vb = pa[..., 1:2], pb[..., 1:2]
+        ua, ub = pa[..., 0:1], pb[..., 0:1]
+        r = rows[:, None, :]
+        dv = vb - va
+        flat = np.abs(dv) < 1e-9
         with np.errstate(divide="ignore", invalid="ignore"):
-            t1 = (lo[:, None] - o) / d
-            t2 = (hi[:, None] - o) / d
-        t_near = np.nan_to_num(np.fmin(t1, t2), nan=-np.inf).max(-1)
-        t_far = np.nan_to_num(np.fmax(t1, t2), nan=np.inf).min(-1)
-        hit = cand & (t_far >= np.maximum(t_near, 0.0))
-        n = max(int(hit.sum(1).max()), 1)
-        order = np.argsort(~hit, axis=1, kind="stable")[:, :n]  # hits first, in pixel order
-        idx = np.take_along_axis(pix, order, axis=1)
-        valid = np.take_along_axis(hit, order, axis=1)
-        return idx, valid
+            s = np.clip((r - va) / np.where(flat, 1.0, dv), 0.0, 1.0)
+        x = ua + s * (ub - ua)
+        x_lo = np.where(flat, np.minimum(ua, ub), x)
+        x_hi = np.where(flat, np.maximum(ua, ub), x)
+        span = (r >= np.minimum(va, vb) - _EPS) & (r <= np.maximum(va, vb) + _EPS)
+        u_lo = np.ceil(np.where(span, x_lo, np.inf).min(1) - _EPS)  # (E, h)
+        u_hi = np.floor(np.where(span, x_hi, -np.inf).max(1) + _EPS)
+        u_lo = np.where(ok[:, None], u_lo, 0.0)
+        u_hi = np.where(ok[:, None], u_hi, c.width - 1.0)
+        u_lo = np.maximum(u_lo, 0.0)
+        u_hi = np.minimum(u_hi, c.width - 1.0)
+        inside = (rows <= c.height - 1) & (u_hi >= u_lo)
+        length = np.where(inside, u_hi - u_lo + 1, 0).astype(np.int64).ravel()
+        # the chords' pixels, env by env, row by row (a ragged array laid out flat)
+        seg = np.repeat(np.arange(length.size), length)
+        first = np.cumsum(length) - length
+        within = np.arange(len(seg)) - first[seg]
+        pix = rows.ravel()[seg].astype(np.int64) * c.width + u_lo.ravel()[seg].astype(np.int64)
+        return seg // h, pix + within
+
+_EPS = 1e-6  # pixels: the ROI's chords are widened by this, so rounding can only add pixels
+_CORNER_SIGNS = np.array([[i, j, k] for i in (0, 1) for j in (0, 1) for k in (0, 1)])
+_PAIR_A, _PAIR_B = np.triu_indices(8, k=1)  # the 28 segments between a box's corners

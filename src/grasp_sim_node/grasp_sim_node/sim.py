@@ -16,10 +16,12 @@ import numpy as np
 from grasp_msgs_py import hand
 from grasp_sim_node import scene
 from grasp_sim_node.cameras import DEFAULT_CAMERAS, CameraRig, CameraSpec
+from grasp_sim_node.object_rays import ObjectRays
 from grasp_sim_node.object_spec import ObjectSpec
 
-RAY_GROUPS = np.array([1, 1, 0, 0, 0, 0], dtype=np.uint8)  # ground/hand (0), object visuals (1)
+RAY_GROUPS = np.array([1, 0, 0, 0, 0, 0], dtype=np.uint8)  # MuJoCo casts ground/hand (group 0)
 GRAVITY = 9.81
+SKY = np.array([0.0, 0.0, 1.0])  # direction of the padding rays of an ROI cast (never used)
 
 
 @dataclass
@@ -33,7 +35,12 @@ class SimConfig:
 
 @dataclass
 class Clouds:
-    """Ray-cast points of all cameras, padded to a common count M per environment."""
+    """Ray-cast points of all cameras, padded to a common count M per environment.
+
+    Points are camera by camera in pixel order. An ROI cast packs its hits (mask) to the front
+    of each row, the padding after them with camera and pixel -1; a full-frame cast keeps every
+    pixel. Where mask is False, xyz is 0, geom -1 and depth NaN.
+    """
 
     xyz: np.ndarray  # (E, M, 3) world frame
     rgb: np.ndarray  # (E, M, 3) uint8, the hit geom's colour
@@ -117,6 +124,12 @@ class GraspSim:
         links = scene.HAND_LINK_BODIES
         self.geom_link = np.array([links.index(g.link) for g in scene.HAND_GEOMS])
         assert self.sens_obj.shape == (len(objects), ng)
+        # each object's visual geom (group 1): what the cameras see of it, cast by Embree
+        vis = [np.flatnonzero((m.geom_bodyid == b) & (m.geom_group == 1)) for b in self.obj_body]
+        if any(len(v) != 1 for v in vis):
+            raise ValueError("each object body needs exactly one visual geom (group 1)")
+        self.obj_vis_geom = np.array([v[0] for v in vis])
+        self.object_rays = ObjectRays(m, list(self.obj_vis_geom), nthreads=self.cfg.nthread)
         self.geom_rgb = np.clip(np.round(m.geom_rgba[:, :3] * 255), 0, 255).astype(np.uint8)
         self.obj_rgb = np.array([np.round(np.asarray(o.rgba[:3]) * 255) for o in objects], np.uint8)
 
@@ -390,49 +403,115 @@ class GraspSim:
     def cast(self, roi: bool = True, env_ids: np.ndarray | None = None) -> Clouds:
         """Cast both cameras in the environments (all by default; rows follow env_ids).
 
-        With roi, only the pixels inside the projection of the object's bounding box are cast.
+        Every ray meets the active object's mesh (`ObjectRays`) and, in MuJoCo, the hand and
+        the ground; the nearer hit wins. With roi, only the pixels inside the projection of
+        the object's bounding box are cast, MuJoCo casts only the rays that hit the object (to
+        find what hides it) and only hits are returned: the object's points are exactly those
+        of the full frame. Without roi, every pixel of every camera is returned, in order.
         """
         ids = np.arange(self.n_envs) if env_ids is None else np.asarray(env_ids, np.int64)
         k = len(ids)
-        per_cam = []
-        if roi:
-            pos, quat = self.object_pose()
-            rot = quat_to_mat(quat[ids])
+        pos, quat = self.object_pose()
+        pos, rot = pos[ids], quat_to_mat(quat[ids])
+        rig = self.rig
+        if not roi:
+            cams = list(range(len(rig.cameras)))
+            dist, geom = self._cast_full(ids, cams, pos, rot, env_ids is None)
+            camera = np.concatenate([np.full(len(rig.dirs_world[c]), c) for c in cams])
+            pixel = np.concatenate([np.arange(len(rig.dirs_world[c])) for c in cams])
+            camera, pixel = np.broadcast_to(camera, dist.shape), np.broadcast_to(pixel, dist.shape)
+            mask = geom >= 0
+            org = rig.origins[camera]
+            vec = rig.dirs_all[rig.first_ray[camera] + pixel]
+        else:
             lo = np.array([self.objects[i].bound_lo for i in self.active[ids]])
             hi = np.array([self.objects[i].bound_hi for i in self.active[ids]])
-        for ci, cam in enumerate(self.rig.cameras):
-            if roi:
-                idx, valid = self.rig.roi_pixels(ci, pos[ids], rot, lo, hi)
-            else:
-                n_pix = cam.width * cam.height
-                idx = np.broadcast_to(np.arange(n_pix), (k, n_pix))
-                valid = np.ones(idx.shape, bool)
-            vec = self.rig.dirs_world[ci][idx]  # (k, n, 3)
-            dist, geom = self.batch.ray(
-                self.rig.origin[ci], vec, geomgroup=RAY_GROUPS,
-                ids=None if env_ids is None else ids,
-            )  # fmt: skip
-            hit = valid & (geom >= 0)
-            xyz = self.rig.origin[ci] + vec * dist[..., None]
-            per_cam.append((xyz, hit, geom, idx, dist, ci))
-        xyz = np.concatenate([c[0] for c in per_cam], axis=1)
-        mask = np.concatenate([c[1] for c in per_cam], axis=1)
-        geom = np.concatenate([np.where(c[1], c[2], -1) for c in per_cam], axis=1)
-        pixel = np.concatenate([c[3] for c in per_cam], axis=1)
-        depth = np.concatenate([np.where(c[1], c[4], np.nan) for c in per_cam], axis=1)
-        camera = np.concatenate([np.full(c[3].shape, c[5]) for c in per_cam], axis=1)
+            parts = [rig.roi_rays(c, pos, rot, lo, hi) for c in range(len(rig.cameras))]
+            row = np.concatenate([p[0] for p in parts])
+            cam = np.concatenate([np.full(len(p[0]), c) for c, p in enumerate(parts)])
+            pix = np.concatenate([p[1] for p in parts])
+            order = np.argsort(row, kind="stable")  # env by env, then camera, then pixel
+            row, cam, pix = row[order], cam[order], pix[order]
+            ray = rig.first_ray[cam] + pix
+            obj = self.active[ids[row]]
+            t = self._object_hits(pos, rot, row, cam, ray, obj)
+            on = np.isfinite(t)
+            row, cam, pix, t, obj = row[on], cam[on], pix[on], t[on], obj[on]
+            vec = rig.dirs_all[ray[on]]
+            # the hand and the ground on those rays, packed per env: the returned layout
+            count = np.bincount(row, minlength=k)
+            n = max(int(count.max()), 1)
+            slot = np.arange(len(row)) - (np.cumsum(count) - count)[row]
+            mask = np.zeros((k, n), bool)
+            mask[row, slot] = True
+            camera = np.full((k, n), -1)
+            camera[row, slot] = cam
+            pixel = np.full((k, n), -1)
+            pixel[row, slot] = pix
+            org = rig.origins[np.maximum(camera, 0)]
+            v = np.broadcast_to(SKY, (k, n, 3)).copy()
+            v[row, slot] = vec
+            vec = v
+            dist, geom = self.batch.ray(org, vec, geomgroup=RAY_GROUPS,
+                                        ids=None if env_ids is None else ids)  # fmt: skip
+            d_occ, g_occ = dist[row, slot], geom[row, slot]
+            hidden = (g_occ >= 0) & (d_occ < t)
+            dist[row, slot] = np.where(hidden, d_occ, t)
+            geom[row, slot] = np.where(hidden, g_occ, self.obj_vis_geom[obj])
+        depth = np.where(mask, dist, np.nan)
+        geom = np.where(mask, geom, -1)
+        xyz = org + vec * depth[..., None]
+        xyz[~mask] = 0.0
         rgb = self.geom_rgb[np.maximum(geom, 0)]
         rgb[~mask] = 0
-        return Clouds(
-            xyz=xyz, rgb=rgb, mask=mask, geom=geom, camera=camera, pixel=pixel, depth=depth
-        )
+        return Clouds(xyz=xyz, rgb=rgb, mask=mask, geom=geom, camera=camera, pixel=pixel,
+                      depth=depth)  # fmt: skip
+
+    def _cast_full(
+        self, ids: np.ndarray, cams: list[int], obj_pos: np.ndarray, obj_rot: np.ndarray,
+        all_envs: bool,
+    ) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
+        """Every pixel of cameras `cams` in envs ids: dist (depth), geom (k, n); -1, -1 a miss."""
+        rig = self.rig
+        org = np.concatenate([np.broadcast_to(rig.origin[c], rig.dirs_world[c].shape)
+                              for c in cams])  # fmt: skip
+        vec = np.concatenate([rig.dirs_world[c] for c in cams])
+        dist, geom = self.batch.ray(org, vec, geomgroup=RAY_GROUPS, ids=None if all_envs else ids)
+        k, n = dist.shape
+        cam = np.concatenate([np.full(len(rig.dirs_world[c]), c) for c in cams])
+        ray = np.concatenate([rig.first_ray[c] + np.arange(len(rig.dirs_world[c])) for c in cams])
+        row = np.repeat(np.arange(k), n)
+        obj = self.active[ids[row]]
+        t = self._object_hits(obj_pos, obj_rot, row, np.tile(cam, k), np.tile(ray, k), obj)
+        t = t.reshape(k, n)
+        nearer = np.isfinite(t) & ((geom < 0) | (t < dist))
+        dist = np.where(nearer, t, dist)
+        geom = np.where(nearer, self.obj_vis_geom[self.active[ids]][:, None], geom)
+        return dist, geom
+
+    def _object_hits(
+        self, pos: np.ndarray, rot: np.ndarray, row: np.ndarray, cam: np.ndarray,
+        ray: np.ndarray, obj: np.ndarray,
+    ) -> np.ndarray:  # fmt: skip
+        """Depth of each ray's hit on its env's object (inf: none), one path for every cast.
+
+        Ray i is row `ray[i]` of the rig's table, from camera cam[i], in env row[i] of the
+        poses pos (k, 3), rot (k, 3, 3). It goes into the object's body frame (x_body =
+        (x - p) @ R) in float32, the precision Embree casts in.
+        """
+        rig = self.rig
+        o_body = ((rig.origins[None] - pos[:, None]) @ rot).astype(np.float32)  # (k, C, 3)
+        r = rot.astype(np.float32)[row]
+        v = rig.dirs_all32[ray]
+        d_body = v[:, :1] * r[:, 0] + v[:, 1:2] * r[:, 1] + v[:, 2:] * r[:, 2]
+        return self.object_rays.cast(obj, o_body[row, cam], d_body)
 
     def depth_image(self, env: int, cam: int) -> np.ndarray:
         """Full-frame depth image (H, W) float32 in metres, NaN where nothing is hit."""
         spec = self.rig.cameras[cam]
-        dist, geom = self.batch.ray(
-            self.rig.origin[cam], self.rig.dirs_world[cam], geomgroup=RAY_GROUPS, ids=[env]
-        )
+        pos, quat = self.object_pose()
+        ids = np.array([env])
+        dist, geom = self._cast_full(ids, [cam], pos[ids], quat_to_mat(quat[ids]), False)
         depth = np.where(geom[0] >= 0, dist[0], np.nan).astype(np.float32)
         return depth.reshape(spec.height, spec.width)
 
