@@ -11,7 +11,8 @@ Physics, per control step (20 substeps):
 - bare `mujoco.mj_step(m, d, 20)` looping over one MjData per environment (one thread), on
   `batch.get_model(e)` (the model with that environment's parking switches).
 Cameras, per environment step (both cameras): `GraspSim.cast()` (ROI) and `cast(roi=False)`
-(full frame) beside bare `Batch.ray` calls with exactly the same rays.
+(full frame; both Embree on the object, MuJoCo on the hand and ground) beside bare `Batch.ray`
+calls of MuJoCo casting everything along the ROI's and the full frame's pixel rays.
 
     python benchmarks/sim_bench.py [--envs 1 8 16] [--min-time 1.0]
 """
@@ -28,7 +29,9 @@ import numpy as np
 
 from grasp_sim_node import key_states
 from grasp_sim_node import objects as objmod
-from grasp_sim_node.sim import RAY_GROUPS, GraspSim
+from grasp_sim_node.sim import GraspSim, quat_to_mat
+
+EVERYTHING = np.array([1, 1, 0, 0, 0, 0], np.uint8)  # hand and ground (0), object visuals (1)
 
 STATE = mujoco.mjtState.mjSTATE_INTEGRATION
 
@@ -118,9 +121,7 @@ def bench_physics(sim: GraspSim, min_time: float) -> dict:
 def bench_cameras(sim: GraspSim, min_time: float) -> dict:
     rig, b = sim.rig, sim.batch
     pos, quat = sim.object_pose()
-    from grasp_sim_node.sim import _quat_to_mat
-
-    rot = _quat_to_mat(quat)
+    rot = quat_to_mat(quat)
     lo = np.array([sim.objects[i].bound_lo for i in sim.active])
     hi = np.array([sim.objects[i].bound_hi for i in sim.active])
     roi = [rig.dirs_world[c][rig.roi_pixels(c, pos, rot, lo, hi)[0]]
@@ -128,11 +129,11 @@ def bench_cameras(sim: GraspSim, min_time: float) -> dict:
 
     def bare_roi() -> None:
         for c, vec in enumerate(roi):
-            b.ray(rig.origin[c], vec, geomgroup=RAY_GROUPS)
+            b.ray(rig.origin[c], vec, geomgroup=EVERYTHING)
 
     def bare_full() -> None:
         for c in range(len(rig.cameras)):
-            b.ray(rig.origin[c], rig.dirs_world[c], geomgroup=RAY_GROUPS)
+            b.ray(rig.origin[c], rig.dirs_world[c], geomgroup=EVERYTHING)
 
     return {
         "roi_rays": int(sum(v.shape[1] for v in roi)),

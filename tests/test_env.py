@@ -36,8 +36,9 @@ def test_observation_layout_and_spaces(specs):
     }  # fmt: skip
 
 
-def test_vector_and_single_env_agree(specs):
-    cfg = EnvConfig(p_close_fingers=0.3, p_shallow_grasp=0.3)
+@pytest.mark.parametrize("noise", [0.0, 0.01])
+def test_vector_and_single_env_agree(specs, noise):
+    cfg = EnvConfig(p_close_fingers=0.3, p_shallow_grasp=0.3, noise_sigma=noise)
     n = 3
     vec = GraspVecEnv(n, cfg, seed=9, objects=specs)
     singles = [GraspEnv(cfg, objects=specs, env_index=i, seed=9) for i in range(n)]

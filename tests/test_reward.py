@@ -132,3 +132,20 @@ def test_default_config_is_the_paper_reward_with_extras_off():
         EnvConfig.from_dict({"reward_scales": {"r9": 1.0}})
     with pytest.raises(ValueError, match="unknown environment config keys"):
         EnvConfig.from_dict({"episode_secs": 8})
+
+
+def test_r3_box_prefilter_equals_the_hull_test_on_every_point():
+    """Skipping points outside the key points' box changes no fraction (random hands)."""
+    from scipy.spatial import ConvexHull
+
+    rng = np.random.default_rng(3)
+    kp = rng.normal(0.0, 0.03, (40, 16, 3)) + rng.normal(0.0, 0.05, (40, 1, 3))
+    kp[::2, :, 0] += 0.3  # every other hand away from the object
+    dense = rng.normal(0.0, 0.04, (40, 200, 3))
+    mask = rng.uniform(size=(40, 200)) < 0.8
+    got = reward.enclosed_fraction(kp, dense, mask)
+    for e in range(40):
+        eq = ConvexHull(kp[e], qhull_options="QJ").equations
+        inside = (dense[e][mask[e]] @ eq[:, :3].T + eq[:, 3] <= 1e-9).all(1)
+        assert got[e] == pytest.approx(inside.mean(), abs=1e-12)
+    assert (got > 0).sum() > 5 and (got == 0).sum() > 5  # both cases occur

@@ -153,9 +153,11 @@ class GraspVecEnv:
         sim = self.sim
         clouds = sim.cast(env_ids=ids)
         xyz = clouds.xyz
-        if self.cfg.noise_sigma > 0:
-            xyz = np.stack([add_noise(xyz[r], self.cfg.noise_sigma, self.rngs[e])
-                            for r, e in enumerate(ids)])  # fmt: skip
+        if self.cfg.noise_sigma > 0:  # drawn for the real points only: batching changes nothing
+            xyz = xyz.copy()
+            for r, e in enumerate(ids):
+                m = clouds.mask[r]
+                xyz[r, m] = add_noise(xyz[r, m], self.cfg.noise_sigma, self.rngs[e])
         tau = sim.finger_tau()[ids] / hand.TAU_MAX
         res = self.perception.process(
             xyz, clouds.rgb, clouds.mask, sim.finger_q()[ids], sim.wrist_q()[ids], tau,
