@@ -1,0 +1,89 @@
+"""What cheaper contact settings would buy: env steps/s with the hand's contact dimension cut.
+
+MuJoCo combines two geoms' condim by the maximum unless one has a higher `priority`, so hand
+geoms with priority 1 and condim 3 (or 4) make every hand-object contact pure sliding friction
+(or sliding + torsional) while round objects keep condim 6 against the ground. The simulation
+changes, which is why the project does not use it; this measures the gain. Each variant runs
+the scripted baseline in a `GraspVecEnv` for whole episodes; variants alternate, repeated.
+
+    python benchmarks/physics_options.py [--n-envs 128] [--steps 200] [--repeats 2]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import time
+
+import numpy as np
+
+from grasp_learning.env import GraspVecEnv
+from grasp_policy_node.scripted import ScriptedPolicy
+from grasp_sim_node import scene
+from grasp_sim_node import sim as simmod
+
+
+def run(n_envs: int, steps: int, hand_condim: int | None) -> tuple[float, float]:
+    """(env steps/s, physics us per env step) of one variant."""
+    build = simmod.scene.build_model
+
+    def patched(objs):
+        m = build(objs)
+        if hand_condim:
+            for g in scene.HAND_GEOMS:
+                i = m.geom(g.name).id
+                m.geom_priority[i], m.geom_condim[i] = 1, hand_condim
+        return m
+
+    simmod.scene.build_model = patched
+    try:
+        env = GraspVecEnv(n_envs, seed=0)
+    finally:
+        simmod.scene.build_model = build
+    policy = ScriptedPolicy(n_envs)
+    obs = env.reset()
+    policy.reset()
+    physics = 0.0
+    step = env.sim.step
+
+    def timed(*a, **k):
+        nonlocal physics
+        t = time.perf_counter()
+        step(*a, **k)
+        physics += time.perf_counter() - t
+
+    env.sim.step = timed
+    t0 = time.perf_counter()
+    for _ in range(steps):
+        obs, _, term, trunc, _ = env.step(policy(obs))
+        policy.reset(np.flatnonzero(term | trunc))
+    wall = time.perf_counter() - t0
+    return n_envs * steps / wall, physics / (n_envs * steps) * 1e6
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--n-envs", type=int, default=128)
+    ap.add_argument("--steps", type=int, default=200, help="vector steps per variant (200 = 8 s)")
+    ap.add_argument("--repeats", type=int, default=2)
+    args = ap.parse_args()
+    if args.n_envs < 1 or args.steps < 1 or args.repeats < 1:
+        ap.error("--n-envs, --steps and --repeats must be >= 1")
+    variants = {"default (as simulated)": None, "hand condim 3": 3, "hand condim 4": 4}
+    rows: dict[str, list[tuple[float, float]]] = {k: [] for k in variants}
+    print(f"load average {os.getloadavg()[0]:.2f} ({os.cpu_count()} CPUs) before", flush=True)
+    for _ in range(args.repeats):
+        for name, condim in variants.items():
+            rows[name].append(run(args.n_envs, args.steps, condim))
+            print(f"  {name}: {rows[name][-1][0]:.0f} env steps/s", flush=True)
+    base = np.mean([r[0] for r in rows["default (as simulated)"]])
+    print(f"\n{args.n_envs} envs, {args.steps} steps, mean of {args.repeats}")
+    print(f"{'variant':24s} {'env steps/s':>11s} {'physics us/step':>15s} {'vs default':>10s}")
+    for name, r in rows.items():
+        rate, phys = np.mean([x[0] for x in r]), np.mean([x[1] for x in r])
+        print(f"{name:24s} {rate:11.0f} {phys:15.0f} {rate / base:10.2f}")
+    print(f"load average {os.getloadavg()[0]:.2f} after")
+
+
+if __name__ == "__main__":
+    main()
