@@ -11,6 +11,6 @@ sim_node:
     cloud_rate_hz: 25.0          # camera clouds (at control-period ends, so at most 25 Hz)
     joint_state_rate_hz: 100.0   # /joint_states, poses, /clock
     command_timeout_s: 0.5       # watchdog (sim s): stale commands -> wrist stops, fingers hold
-    full_frame_clouds: false     # false: cast only the object's image region (same object points)
+    full_frame_clouds: false     # false: only the object (and the hand hiding it); same object points
     stats_period_s: 2.0          # ~/stats period (wall s)
     log_throttle_s: 2.0          # one log line per kind of bad input per this long

@@ -1,9 +1,9 @@
 """Two world-fixed pinhole depth cameras, done by ray casting.
 
 Each pixel's ray has direction (u - cx)/fx, (v - cy)/fy, 1 in the camera's optical frame
-(x right, y down, z forward, REP 103 optical convention), so MuJoCo's ray distance is the
-depth directly. A camera may cast only the pixels inside the projection of the object's
-bounding box (`roi`): every ray that can hit the object is inside it, so the object's
+(x right, y down, z forward, REP 103 optical convention), so a ray's parameter at its hit is
+the depth directly. A camera may cast only the pixels inside the projection of the object's
+bounding box (`roi_rays`): every ray that can hit the object is inside it, so the object's
 points are exactly those of the full frame (a test compares them).
 """
 

@@ -194,8 +194,9 @@ class SimNode(Node):
             "full_frame_clouds",
             False,
             _descriptor(
-                "cast every pixel (organised clouds) instead of only the object's image region; "
-                "the object's points are identical either way"
+                "cast every pixel (organised clouds) instead of only the object's image region "
+                "(its points and the hand where it hides them); the object's points are "
+                "identical either way"
             ),
         )
         p("stats_period_s", 2.0, _descriptor("period of ~/stats (wall s)", lo=0.1, hi=3600.0))
@@ -492,7 +493,7 @@ class SimNode(Node):
                 xyz[~clouds.mask[0, sel]] = np.nan
                 xyz = xyz.reshape(cam.height, cam.width, 3)
                 rgb = clouds.rgb[0, sel].reshape(cam.height, cam.width, 3)
-            else:  # unorganised: the hits of the object's image region
+            else:  # unorganised: the object's points and the hand where it hides them
                 keep = sel & clouds.mask[0]
                 xyz, rgb = clouds.xyz[0, keep], clouds.rgb[0, keep]
             self.pub_clouds[ci].publish(cv.cloud_to_msg(xyz, rgb, contract.WORLD_FRAME, stamp))
