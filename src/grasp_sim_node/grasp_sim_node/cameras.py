@@ -155,6 +155,7 @@ class CameraRig:
         pix = rows.ravel()[seg].astype(np.int64) * c.width + u_lo.ravel()[seg].astype(np.int64)
         return seg // h, pix + within
 
+
 _EPS = 1e-6  # pixels: the ROI's chords are widened by this, so rounding can only add pixels
 _CORNER_SIGNS = np.array([[i, j, k] for i in (0, 1) for j in (0, 1) for k in (0, 1)])
 _PAIR_A, _PAIR_B = np.triu_indices(8, k=1)  # the 28 segments between a box's corners

@@ -455,7 +455,7 @@ class GraspSim:
             dist, geom = self.batch.ray(org, vec, geomgroup=RAY_GROUPS,
                                         ids=None if env_ids is None else ids)  # fmt: skip
             d_occ, g_occ = dist[row, slot], geom[row, slot]
-            hidden = (g_occ >= 0) & (d_occ < t)
+            hidden = (g_occ >= 0) & (d_occ <= t)  # ties go to MuJoCo, as in _cast_full
             dist[row, slot] = np.where(hidden, d_occ, t)
             geom[row, slot] = np.where(hidden, g_occ, self.obj_vis_geom[obj])
         depth = np.where(mask, dist, np.nan)
