@@ -100,10 +100,17 @@ def test_lockstep_step_service_and_stats(stack) -> None:
     # the stack runs on its own (lockstep on commands); /grasp/step adds a period on demand
     resp = client.call(contract.SRV_STEP)
     assert resp.success, resp.message
+    # ~/stats is periodic (2 s): wait for a report of each node that counts some work, so a
+    # report sent before the first period's work cannot fail the check on a slow machine
+    def counted(s: dict) -> bool:
+        return (s.get("sim_node", {}).get("periods", 0) > 0
+                and s.get("perception_node", {}).get("observations", 0) > 0
+                and s.get("policy_node", {}).get("commands", 0) > 0)  # fmt: skip
+
     deadline = time.monotonic() + 10
-    while not {"sim_node", "perception_node", "policy_node"} <= set(client.stats):
+    while not counted(client.stats):
         alive()
-        assert time.monotonic() < deadline, f"no ~/stats from every node: {client.stats}"
+        assert time.monotonic() < deadline, f"no ~/stats counting work: {client.stats}"
         time.sleep(0.1)
     sim = client.stats["sim_node"]
     assert sim["periods"] > 0 and sim["dropped"] == {}, sim
