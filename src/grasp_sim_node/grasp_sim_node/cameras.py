@@ -97,12 +97,12 @@ class CameraRig:
     ) -> tuple[np.ndarray, np.ndarray]:
         """`roi_rays` padded: pixel indices and which are real, (idx, valid) (E, n)."""
         env, pix = self.roi_rays(cam, center, rot, lo, hi)
-        count = np.bincount(env, minlength=len(center))
-        n = max(int(count.max()), 1)
-        slot = np.arange(len(env)) - (np.cumsum(count) - count)[env]
+        slot, n = row_slots(env, len(center))
         idx = np.zeros((len(center), n), dtype=np.int64)
         idx[env, slot] = pix
-        return idx, np.arange(n)[None] < count[:, None]
+        valid = np.zeros((len(center), n), bool)
+        valid[env, slot] = True
+        return idx, valid
 
     def roi_rays(
         self, cam: int, center: np.ndarray, rot: np.ndarray, lo: np.ndarray, hi: np.ndarray
@@ -154,6 +154,13 @@ class CameraRig:
         within = np.arange(len(seg)) - first[seg]
         pix = rows.ravel()[seg].astype(np.int64) * c.width + u_lo.ravel()[seg].astype(np.int64)
         return seg // h, pix + within
+
+
+def row_slots(row: np.ndarray, n_rows: int) -> tuple[np.ndarray, int]:
+    """Column of each entry of a flat, row-sorted ragged array once padded, and the width."""
+    count = np.bincount(row, minlength=n_rows)
+    slot = np.arange(len(row)) - (np.cumsum(count) - count)[row]
+    return slot, max(int(count.max()) if n_rows else 0, 1)
 
 
 _EPS = 1e-6  # pixels: the ROI's chords are widened by this, so rounding can only add pixels

@@ -64,20 +64,8 @@ class ObjectRays:
         if len(obj) == 0:
             return t
         rays = np.concatenate([origin, dirs], axis=1, dtype=np.float32)
-        objs = np.unique(obj)
-        if len(objs) == 1:  # one object: no regrouping
-            return self._cast(objs[0], rays, t)
-        order = np.argsort(obj, kind="stable")
-        bounds = np.searchsorted(obj[order], objs, side="right")
-        start = 0
-        grouped = rays[order]
-        for i, end in zip(objs, bounds, strict=True):
-            sel = order[start:end]
-            t[sel] = self._cast(i, grouped[start:end], t[sel])
-            start = end
+        for i in np.unique(obj):  # one Embree call per object in view
+            sel = np.flatnonzero(obj == i)
+            hit = self.scenes[i].cast_rays(o3d.core.Tensor(rays[sel]), nthreads=self.nthreads)
+            t[sel] = hit["t_hit"].numpy()
         return t
-
-    def _cast(self, i: int, rays: np.ndarray, out: np.ndarray) -> np.ndarray:
-        hit = self.scenes[i].cast_rays(o3d.core.Tensor(rays), nthreads=self.nthreads)
-        out[:] = hit["t_hit"].numpy()
-        return out

@@ -15,7 +15,7 @@ import numpy as np
 
 from grasp_msgs_py import hand
 from grasp_sim_node import scene
-from grasp_sim_node.cameras import DEFAULT_CAMERAS, CameraRig, CameraSpec
+from grasp_sim_node.cameras import DEFAULT_CAMERAS, CameraRig, CameraSpec, row_slots
 from grasp_sim_node.object_rays import ObjectRays
 from grasp_sim_node.object_spec import ObjectSpec
 
@@ -416,13 +416,11 @@ class GraspSim:
         rig = self.rig
         if not roi:
             cams = list(range(len(rig.cameras)))
-            dist, geom = self._cast_full(ids, cams, pos, rot, env_ids is None)
-            camera = np.concatenate([np.full(len(rig.dirs_world[c]), c) for c in cams])
-            pixel = np.concatenate([np.arange(len(rig.dirs_world[c])) for c in cams])
-            camera, pixel = np.broadcast_to(camera, dist.shape), np.broadcast_to(pixel, dist.shape)
+            dist, geom, cam, pix = self._cast_full(ids, cams, pos, rot, env_ids is None)
+            camera, pixel = np.broadcast_to(cam, dist.shape), np.broadcast_to(pix, dist.shape)
             mask = geom >= 0
-            org = rig.origins[camera]
-            vec = rig.dirs_all[rig.first_ray[camera] + pixel]
+            org = rig.origins[cam]
+            vec = rig.dirs_all[rig.first_ray[cam] + pix]
         else:
             lo = np.array([self.objects[i].bound_lo for i in self.active[ids]])
             hi = np.array([self.objects[i].bound_hi for i in self.active[ids]])
@@ -439,9 +437,7 @@ class GraspSim:
             row, cam, pix, t, obj = row[on], cam[on], pix[on], t[on], obj[on]
             vec = rig.dirs_all[ray[on]]
             # the hand and the ground on those rays, packed per env: the returned layout
-            count = np.bincount(row, minlength=k)
-            n = max(int(count.max()), 1)
-            slot = np.arange(len(row)) - (np.cumsum(count) - count)[row]
+            slot, n = row_slots(row, k)
             mask = np.zeros((k, n), bool)
             mask[row, slot] = True
             camera = np.full((k, n), -1)
@@ -470,16 +466,16 @@ class GraspSim:
     def _cast_full(
         self, ids: np.ndarray, cams: list[int], obj_pos: np.ndarray, obj_rot: np.ndarray,
         all_envs: bool,
-    ) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
-        """Every pixel of cameras `cams` in envs ids: dist (depth), geom (k, n); -1, -1 a miss."""
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:  # fmt: skip
+        """Every pixel of cameras `cams` in envs ids: dist (depth), geom (k, n), -1 and -1 for a
+        miss, and each column's camera and pixel (n,)."""
         rig = self.rig
-        org = np.concatenate([np.broadcast_to(rig.origin[c], rig.dirs_world[c].shape)
-                              for c in cams])  # fmt: skip
-        vec = np.concatenate([rig.dirs_world[c] for c in cams])
-        dist, geom = self.batch.ray(org, vec, geomgroup=RAY_GROUPS, ids=None if all_envs else ids)
-        k, n = dist.shape
         cam = np.concatenate([np.full(len(rig.dirs_world[c]), c) for c in cams])
-        ray = np.concatenate([rig.first_ray[c] + np.arange(len(rig.dirs_world[c])) for c in cams])
+        pix = np.concatenate([np.arange(len(rig.dirs_world[c])) for c in cams])
+        ray = rig.first_ray[cam] + pix
+        dist, geom = self.batch.ray(rig.origins[cam], rig.dirs_all[ray], geomgroup=RAY_GROUPS,
+                                    ids=None if all_envs else ids)  # fmt: skip
+        k, n = dist.shape
         row = np.repeat(np.arange(k), n)
         obj = self.active[ids[row]]
         t = self._object_hits(obj_pos, obj_rot, row, np.tile(cam, k), np.tile(ray, k), obj)
@@ -487,7 +483,7 @@ class GraspSim:
         nearer = np.isfinite(t) & ((geom < 0) | (t < dist))
         dist = np.where(nearer, t, dist)
         geom = np.where(nearer, self.obj_vis_geom[self.active[ids]][:, None], geom)
-        return dist, geom
+        return dist, geom, cam, pix
 
     def _object_hits(
         self, pos: np.ndarray, rot: np.ndarray, row: np.ndarray, cam: np.ndarray,
@@ -511,7 +507,7 @@ class GraspSim:
         spec = self.rig.cameras[cam]
         pos, quat = self.object_pose()
         ids = np.array([env])
-        dist, geom = self._cast_full(ids, [cam], pos[ids], quat_to_mat(quat[ids]), False)
+        dist, geom, _, _ = self._cast_full(ids, [cam], pos[ids], quat_to_mat(quat[ids]), False)
         depth = np.where(geom[0] >= 0, dist[0], np.nan).astype(np.float32)
         return depth.reshape(spec.height, spec.width)
 
