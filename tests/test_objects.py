@@ -272,3 +272,64 @@ def test_rests_in_mujoco(specs, name):
     tilt = np.degrees(np.arccos(np.clip(data.xmat[body].reshape(3, 3)[2, 2], -1, 1)))
     assert moved < 5e-3, (name, moved)
     assert tilt < 5.0, (name, tilt)
+
+
+# --- size augmentation: scaled variants ("<name>@<s>" / "<name>@<sx>x<sy>x<sz>") -----------------
+
+def test_scaled_inertia_exact_on_an_irregular_mesh():
+    """The det(S) S C S rule against trimesh's mass properties of the stretched mesh itself."""
+    rng = np.random.default_rng(3)
+    mesh = trimesh.convex.convex_hull(rng.normal(size=(40, 3)) * [0.03, 0.02, 0.05])
+    mesh.apply_transform(trimesh.transformations.random_rotation_matrix(rng.uniform(size=3)))
+    mesh.density = 700.0
+    spec = objects.ObjectSpec(
+        name="blob", mass=mesh.mass, com=mesh.center_mass, inertia=mesh.moment_inertia,
+        visual_vertices=np.asarray(mesh.vertices), visual_faces=np.asarray(mesh.faces, np.int32),
+        convex_parts=[np.asarray(mesh.vertices)], rgba=(1.0, 0.0, 0.0, 1.0),
+    )
+    assert abs(spec.inertia[0, 1]) > 1e-3 * spec.inertia[0, 0]  # a non-diagonal case
+    s = np.array([1.3, 0.7, 2.1])
+    out = objects.scale_object(spec, s)
+    stretched = mesh.copy()
+    stretched.apply_transform(np.diag([*s, 1.0]))
+    stretched.density = 700.0
+    assert out.mass == pytest.approx(stretched.mass, rel=1e-9)
+    assert np.allclose(out.com, stretched.center_mass, atol=1e-12)
+    assert np.allclose(out.inertia, stretched.moment_inertia, rtol=1e-9, atol=1e-15)
+
+
+def test_scaled_names_load():
+    cube = objects.load_object("cube")
+    box = objects.load_object("cube@1.2x0.6x2.5")
+    assert box.name == "cube@1.2x0.6x2.5" and objects.base_name(box.name) == "cube"
+    ext = 2 * np.array(box.box_half)
+    assert np.allclose(ext, [0.084, 0.042, 0.175])
+    assert box.mass == pytest.approx(cube.mass * 1.8)
+    analytic = box.mass / 12 * np.array([ext[1] ** 2 + ext[2] ** 2, ext[0] ** 2 + ext[2] ** 2,
+                                         ext[0] ** 2 + ext[1] ** 2])  # fmt: skip
+    assert np.allclose(np.diag(box.inertia), analytic)
+    apple = objects.load_object("013_apple")
+    small = objects.load_object("013_apple@0.85")
+    assert small.round and small.rgba == apple.rgba
+    assert small.mass == pytest.approx(apple.mass * 0.85**3)
+    assert small.visual_vertices[:, 2].min() == pytest.approx(0.0, abs=1e-12)  # still rests on z=0
+    assert objects.base_name("013_apple") == "013_apple"
+
+
+@pytest.mark.parametrize("bad", ["cube@0", "cube@big", "cube@1x2", "cube@9", "nothing@1.2"])
+def test_scaled_bad_names(bad):
+    with pytest.raises(MeshError, match=bad.split("@")[0]):
+        objects.load_object(bad)
+
+
+@pytest.mark.parametrize("name", ["cube@1.2x1.2x2.8", "005_tomato_soup_can@1.3", "013_apple@0.85"])
+def test_scaled_rest_in_mujoco(name):
+    spec = objects.load_object(name)
+    model = mujoco.MjModel.from_xml_string(_scene(spec))
+    data = mujoco.MjData(model)
+    body = model.body("obj").id
+    mujoco.mj_forward(model, data)
+    start = data.xipos[body].copy()
+    for _ in range(500):
+        mujoco.mj_step(model, data)
+    assert np.linalg.norm(data.xipos[body] - start) < 5e-3

@@ -42,6 +42,24 @@ def test_two_iterations_checkpoint_resume_export(tmp_path):
     assert card["obs_layout_version"] == obs_layout.VERSION and card["total_steps"] > 0
 
 
+def test_resume_on_another_task_restarts_selection_and_evaluates_the_base_objects(tmp_path):
+    """Resuming with scaled variants added: they train, only the base object is evaluated."""
+    run = tmp_path / "run"
+    cfg = TrainConfig.from_file(SMOKE)
+    out = train(cfg, run)
+    out["state"]["best_lift"] = 2.0  # a best no new evaluation can beat, as if from another task
+    from grasp_learning.train import save_checkpoint
+
+    save_checkpoint(run / "checkpoint.pt", out["model"], out["venv"], out["state"])
+    cfg.env.objects = ("cube", "cube@1.3x0.7x1.5")
+    cfg.total_timesteps = 192
+    out2 = train(cfg, run, resume=True)
+    ev = out2["state"]["evals"][-1]
+    assert ev["steps"] > 128 and list(ev["per_object"]) == ["cube"]
+    assert out2["state"]["best_lift"] == ev["lift_success"]  # selection started afresh
+    assert json.loads((run / "best" / "policy.json").read_text())["training_eval"] == ev
+
+
 def test_loading_refuses_a_layout_mismatch_and_corrupt_files(tmp_path):
     run = tmp_path / "run"
     train(TrainConfig.from_file(SMOKE), run)

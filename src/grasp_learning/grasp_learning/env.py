@@ -44,6 +44,8 @@ class EpisodeStart:
 class GraspVecEnv:
     """E grasping environments with auto-reset (SB3-style `step` returning batched arrays)."""
 
+    render_mode: str | None = None  # headless
+
     def __init__(
         self,
         n_envs: int = 8,

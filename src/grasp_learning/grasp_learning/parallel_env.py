@@ -39,6 +39,8 @@ def _worker(conn: Connection, n: int, cfg: EnvConfig, seed: int, offset: int) ->
 class ParallelVecEnv:
     """Same interface as GraspVecEnv's reset/step (batched arrays, auto-reset)."""
 
+    render_mode: str | None = None  # headless
+
     def __init__(self, n_envs: int, config: EnvConfig, seed: int = 0, n_workers: int = 2):
         if n_envs % n_workers:
             raise ValueError(f"n_envs {n_envs} must be a multiple of n_workers {n_workers}")

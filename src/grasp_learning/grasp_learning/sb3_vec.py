@@ -19,7 +19,6 @@ from grasp_learning.parallel_env import ParallelVecEnv
 class SB3VecEnv(VecEnv):
     def __init__(self, env: GraspVecEnv | ParallelVecEnv):
         self.env = env
-        self.render_mode = None  # headless: no rendering through SB3
         super().__init__(env.n_envs, env.observation_space, env.action_space)
         self._actions: np.ndarray | None = None
 

@@ -180,9 +180,21 @@ def load_checkpoint(path: Path, model, venv) -> dict:
     return json.loads(ckpt["state"])
 
 
+def _previous_env_config(path: Path) -> dict | None:
+    """The environment section of a run directory's config.json, if one is there."""
+    try:
+        return EnvConfig.from_dict(json.loads(path.read_text())["env"]).to_dict()
+    except (OSError, KeyError, ValueError, TypeError):
+        return None
+
+
 # ----------------------------------------------------------------------------- evaluation
 def evaluate(model, venv, cfg: TrainConfig, out_dir: Path, card: dict) -> dict:
-    """Lift success of the current policy on the training objects (static, noise-free)."""
+    """Lift success of the current policy on the training objects (static, noise-free).
+
+    Scaled variants (`name@s`, size augmentation) train but are not evaluated: selection
+    uses the training objects themselves.
+    """
     from grasp_learning import trial
     from grasp_learning.export import export_policy
     from grasp_policy_node.policy import LearnedPolicy
@@ -191,7 +203,7 @@ def evaluate(model, venv, cfg: TrainConfig, out_dir: Path, card: dict) -> dict:
     export_policy(model, venv.obs_rms.mean, venv.obs_rms.var, out_dir, card)
     policy = LearnedPolicy(out_dir)
     per_obj = {}
-    for name in cfg.env.objects:
+    for name in dict.fromkeys(objmod.base_name(n) for n in cfg.env.objects):
         res = trial.run_trials(policy, objmod.load_object(name), "static",
                                range(cfg.eval_trials), config=cfg.env)  # fmt: skip
         per_obj[name] = float(np.mean([r.success for r in res]))
@@ -209,6 +221,7 @@ def train(cfg: TrainConfig, run_dir: Path, resume: bool = False) -> dict:
 
     torch.set_num_threads(cfg.torch_threads)
     run_dir.mkdir(parents=True, exist_ok=True)
+    old_env = _previous_env_config(run_dir / "config.json")
     (run_dir / "config.json").write_text(json.dumps(cfg.to_dict(), indent=2) + "\n")
     venv = make_venv(cfg)
     model = make_model(cfg, venv)
@@ -220,6 +233,11 @@ def train(cfg: TrainConfig, run_dir: Path, resume: bool = False) -> dict:
             raise SystemExit(f"--resume: no checkpoint at {ckpt_path}")
         state = load_checkpoint(ckpt_path, model, venv)
         print(f"resumed at {model.num_timesteps} steps ({state['wall_s'] / 60:.1f} min)")
+        if old_env is not None and old_env != cfg.env.to_dict():
+            # another task: its best lift is not comparable, selection starts afresh
+            print(f"the environment config changed since the checkpoint; best lift so far "
+                  f"({state['best_lift']:.2f}) is not carried over")
+            state["best_lift"] = -1.0
     writer = SummaryWriter(str(run_dir / "tb"))
     csv_path = run_dir / "progress.csv"
     columns = ["steps", "wall_s", "fps", "ep_return", "ep_length", "ep_self_collision"] + [
@@ -279,8 +297,10 @@ def train(cfg: TrainConfig, run_dir: Path, resume: bool = False) -> dict:
             self.terms = {t: [] for t in TERMS}
             self.eps = self.eps[-200:]
             best = state["best_lift"]
+            last = state["evals"][-1]["lift_success"] if state["evals"] else -1.0
             self.bar.set_postfix(fps=f"{fps:.0f}", ret=f"{row['ep_return']:.1f}",
-                                 lift="n/a" if best < 0 else f"{best:.2f}")  # fmt: skip
+                                 lift="n/a" if last < 0 else f"{last:.2f}",
+                                 best="n/a" if best < 0 else f"{best:.2f}")  # fmt: skip
             if n - state["last_eval"] >= cfg.eval_every:
                 state["last_eval"] = n
                 card = {**card_base, "total_steps": n, "wall_s": state["wall_s"],
@@ -294,7 +314,7 @@ def train(cfg: TrainConfig, run_dir: Path, resume: bool = False) -> dict:
                             f"{json.dumps(ev['per_object'])}\n")  # fmt: skip
                 if ev["lift_success"] >= 0.9 and state["first_90_s"] is None:
                     state["first_90_s"], state["first_90_steps"] = state["wall_s"], n
-                if ev["lift_success"] > state["best_lift"]:
+                if ev["lift_success"] >= state["best_lift"]:  # a tie: the longer-trained one
                     state["best_lift"] = ev["lift_success"]
                     if (run_dir / "best").exists():
                         shutil.rmtree(run_dir / "best")

@@ -135,8 +135,15 @@ COACD_INPUT_FACES = 8_000  # the mesh handed to CoACD is decimated to about this
 # --- public API ------------------------------------------------------------------------------
 
 def load_object(name_or_path: str | os.PathLike) -> ObjectSpec:
-    """A known object by name ("cube" or a YCB id) or any STL/OBJ file by path."""
+    """A known object by name ("cube" or a YCB id) or any STL/OBJ file by path.
+
+    `<name>@<s>` or `<name>@<sx>x<sy>x<sz>` is that object scaled about its body origin
+    (`scale_object`): training's size augmentation names its variants this way.
+    """
     name = str(name_or_path)
+    if "@" in name and not Path(name).expanduser().exists():
+        base, _, factors = name.rpartition("@")
+        return scale_object(load_object(base), parse_scale(factors, name))
     if name == "cube":
         return make_cube()
     if name in KNOWN_OBJECTS or name in YCB_MASS_KG or _is_ycb_id(name):
@@ -500,6 +507,52 @@ def process_known(name: str) -> dict:
     data["mass"] = mass
     data["info"]["density_source"] = source
     return data
+
+
+def parse_scale(text: str, name: str = "") -> np.ndarray:
+    """`1.25` -> (1.25, 1.25, 1.25); `1.2x1.2x2.8` -> per body axis. Errors name the object."""
+    try:
+        s = np.array([float(v) for v in text.split("x")], dtype=np.float64)
+    except ValueError:
+        s = np.array([])
+    if s.size == 1:
+        s = np.repeat(s, 3)
+    if s.size != 3 or not np.all(np.isfinite(s)) or np.any(s < 0.2) or np.any(s > 5.0):
+        raise MeshError(f"{name or text}: scale {text!r} must be one factor or sx x sy x sz, "
+                        "each in [0.2, 5]")
+    return s
+
+
+def scale_object(spec: ObjectSpec, factors) -> ObjectSpec:
+    """`spec` stretched by `factors` (3 body-axis factors, or one) at the same uniform density.
+
+    The body origin (on the ground below the COM) is the fixed point, so the scaled object
+    still rests at z = 0 with its COM on the z axis. Mass scales with det(S); the inertia
+    follows from the second moment C = tr(I)/2 - I, which scales as det(S) S C S.
+    """
+    s = np.broadcast_to(np.asarray(factors, dtype=np.float64), (3,)).copy()
+    det = float(np.prod(s))
+    c = 0.5 * np.trace(spec.inertia) * np.eye(3) - spec.inertia
+    c = det * (s[:, None] * c * s[None, :])
+    inertia = np.trace(c) * np.eye(3) - c
+    uniform = bool(np.allclose(s, s[0]))
+    parts = [p * s for p in spec.convex_parts]
+    tag = f"{s[0]:g}" if uniform else "x".join(f"{v:g}" for v in s)
+    half = None if spec.box_half is None else tuple(float(h) for h in np.multiply(spec.box_half, s))
+    return ObjectSpec(
+        name=f"{spec.name}@{tag}", mass=spec.mass * det, com=spec.com * s, inertia=inertia,
+        visual_vertices=spec.visual_vertices * s, visual_faces=spec.visual_faces.copy(),
+        convex_parts=parts, rgba=spec.rgba,
+        round=spec.round if uniform else rolls(np.concatenate(parts)),
+        primitive=spec.primitive,
+        box_half=half,
+        source=f"{spec.source}, scaled by {tag}", notes=list(spec.notes),
+    )
+
+
+def base_name(name: str) -> str:
+    """The object a scaled variant was made from (`cube@1.25` -> `cube`)."""
+    return name.rpartition("@")[0] if "@" in name and not Path(name).exists() else name
 
 
 # --- helpers ---------------------------------------------------------------------------------
