@@ -40,6 +40,19 @@ def test_two_iterations_checkpoint_resume_export(tmp_path):
     assert a.shape == (3, 7) and np.all(np.abs(a) <= 1.0)
     card = json.loads((dst / "policy.json").read_text())
     assert card["obs_layout_version"] == obs_layout.VERSION and card["total_steps"] > 0
+    # grasp_eval --record writes its summary into the card (the same command replaces it)
+    from grasp_learning import evaluate
+
+    argv = ["--policy", "learned", "--model", str(dst), "--objects", "cube", "--trials", "1"]
+    for _ in range(2):
+        assert evaluate.main([*argv, "--record"]) == 0
+    card = json.loads((dst / "policy.json").read_text())
+    (entry,) = card["evaluations"].values()
+    assert entry["command"] == "grasp_eval " + " ".join(argv)
+    assert entry["overall"][0]["objects"] == ["cube"] and entry["overall"][0]["n"] == 1
+    LearnedPolicy(dst)  # still loads
+    with pytest.raises(SystemExit):
+        evaluate.main(["--policy", "scripted", "--objects", "cube", "--record"])
 
 
 def test_resume_on_another_task_restarts_selection_and_evaluates_the_base_objects(tmp_path):

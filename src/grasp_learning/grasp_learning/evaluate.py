@@ -164,6 +164,9 @@ def parser() -> argparse.ArgumentParser:
     ap.add_argument("--trials", type=int, default=10, help="trials per object and condition")
     ap.add_argument("--config", help="env config JSON (an experiment file's env section)")
     ap.add_argument("--out", help="results JSON")
+    ap.add_argument("--record", action="store_true",
+                    help="also record the summary in the learned model's card (policy.json: "
+                         "'evaluations', keyed by objects/tasks/noise/test/trials)")  # fmt: skip
     return ap
 
 
@@ -182,6 +185,8 @@ def main(argv: list[str] | None = None) -> int:
         parent = Path(args.out).expanduser().resolve().parent
         if not parent.is_dir() or not os.access(parent, os.W_OK):
             ap.error(f"--out: cannot write {args.out} (no writable folder {parent})")
+    if args.record and args.policy != "learned":
+        ap.error("--record writes into a learned model's card: use it with --policy learned")
     if args.config is not None and not Path(args.config).is_file():
         ap.error(f"--config: no such file {args.config}")
 
@@ -250,7 +255,31 @@ def main(argv: list[str] | None = None) -> int:
         Path(args.out).expanduser().write_text(
             json.dumps(_clean(out), indent=2, allow_nan=False) + "\n")  # fmt: skip
         print(f"wrote {args.out}", file=sys.stderr)
+    if args.record:
+        record_in_card(args.model, argv if argv is not None else sys.argv[1:], overall, summaries)
     return 0
+
+
+def record_in_card(model_dir: str, argv: list[str], overall: list[dict],
+                   summaries: list[dict]) -> Path:
+    """Add one evaluation (its command, overall and per-object figures) to the model card.
+
+    Keyed by the command's conditions, so re-running the same evaluation replaces its entry;
+    the weights file is untouched.
+    """
+    from grasp_learning.export import git_commit
+    from grasp_policy_node.policy import CARD, read_card
+
+    card = read_card(model_dir)
+    key = " ".join(a for a in argv if a not in ("--record",))
+    entry = {"command": f"grasp_eval {key}", "git_commit": git_commit(),
+             "date": time.strftime("%Y-%m-%d %H:%M:%S %Z"), "overall": overall,
+             "per_object": summaries}  # fmt: skip
+    card.setdefault("evaluations", {})[key] = _clean(entry)
+    path = Path(model_dir) / CARD
+    path.write_text(json.dumps(card, indent=2, allow_nan=False) + "\n")
+    print(f"recorded in {path}", file=sys.stderr)
+    return path
 
 
 if __name__ == "__main__":
