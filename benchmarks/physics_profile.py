@@ -2,13 +2,17 @@
 
 The scripted baseline drives one simulation per training object; at two moments (a reaching
 step and a grasping step) each simulation's state is copied into a single `MjData` whose model
-carries that simulation's parking switches, and `mj_step` runs `--substeps` times from it
-with MuJoCo's own stage timers. Printed per stage: microseconds per substep, with the contact
-count and constraint rows. Variants (measurement only; each changes the simulation, which is
-why the project does not use them): multi-contact collision off (one contact per geom pair),
-and round objects at condim 4 (no rolling friction).
+carries that simulation's parking switches, and `mj_step` runs `--substeps` times from it with
+MuJoCo's own stage timers (the fastest of `--repeats` interleaved runs). Printed per stage:
+microseconds per substep, with the contact count and constraint rows. Variants (measurement
+only; each changes the simulation, which is why the project does not use them): multi-contact
+collision off (one contact per geom pair), round objects at condim 4 (no rolling friction),
+MuJoCo's sleeping of resting bodies (the parked objects, and a resting object before the hand
+arrives), and a model holding only the simulation's own object (no parked objects: the same
+state mapped joint by joint).
 
     python benchmarks/physics_profile.py [--reach-step 30] [--grasp-step 120] [--substeps 1000]
+                                         [--repeats 3]
 """
 
 from __future__ import annotations
@@ -18,9 +22,11 @@ import os
 import time
 
 import mujoco
+import numpy as np
 
 from grasp_learning.env import GraspVecEnv
 from grasp_policy_node.scripted import ScriptedPolicy
+from grasp_sim_node import scene
 
 STAGES = {
     "kinematics": "mjTIMER_POS_KINEMATICS", "inertia": "mjTIMER_POS_INERTIA",
@@ -28,7 +34,7 @@ STAGES = {
     "solver": "mjTIMER_CONSTRAINT", "velocity": "mjTIMER_VELOCITY",
     "actuation": "mjTIMER_ACTUATION", "advance": "mjTIMER_ADVANCE",
 }  # fmt: skip
-VARIANTS = ("default", "multiccd off", "round condim 4")
+VARIANTS = ("default", "multiccd off", "round condim 4", "sleep on", "no parked objects")
 
 
 def model_for(env: GraspVecEnv, e: int, variant: str) -> mujoco.MjModel:
@@ -44,14 +50,48 @@ def model_for(env: GraspVecEnv, e: int, variant: str) -> mujoco.MjModel:
         m.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_MULTICCD
     elif variant == "round condim 4":
         m.geom_condim[m.geom_condim == 6] = 4
+    elif variant == "sleep on":
+        m.opt.enableflags |= mujoco.mjtEnableBit.mjENBL_SLEEP
     return m
 
 
-def profile(m: mujoco.MjModel, src: mujoco.MjData, substeps: int) -> dict:
+def own_object_model(env: GraspVecEnv, e: int) -> mujoco.MjModel:
+    """The scene compiled with simulation e's object only (it becomes obj0)."""
+    return scene.build_model([env.specs[env.sim.active[e]]])
+
+
+def mapped_state(full: mujoco.MjModel, small: mujoco.MjModel, src: mujoco.MjData,
+                 obj: int) -> dict[str, np.ndarray]:
+    """src's qpos/qvel/act/ctrl/xfrc in the one-object model's layout (joints by name)."""
+    out = {k: np.zeros(n) for k, n in (("qpos", small.nq), ("qvel", small.nv))}
+    for j in range(small.njnt):
+        name = small.joint(j).name.replace(scene.object_body(0), scene.object_body(obj))
+        jf = full.joint(name).id
+        nq = {0: 7, 1: 4}.get(int(small.jnt_type[j]), 1)
+        nv = {0: 6, 1: 3}.get(int(small.jnt_type[j]), 1)
+        qa, qf = small.jnt_qposadr[j], full.jnt_qposadr[jf]
+        va, vf = small.jnt_dofadr[j], full.jnt_dofadr[jf]
+        out["qpos"][qa:qa + nq] = src.qpos[qf:qf + nq]
+        out["qvel"][va:va + nv] = src.qvel[vf:vf + nv]
+    out["act"], out["ctrl"] = src.act.copy(), src.ctrl.copy()
+    xfrc = np.zeros((small.nbody, 6))
+    for b in range(small.nbody):
+        name = small.body(b).name.replace(scene.object_body(0), scene.object_body(obj))
+        xfrc[b] = src.xfrc_applied[full.body(name).id]
+    out["xfrc_applied"] = xfrc
+    return out
+
+
+def profile(m: mujoco.MjModel, src: mujoco.MjData | dict, substeps: int) -> dict:
     d = mujoco.MjData(m)
-    for name in ("qpos", "qvel", "act", "ctrl", "qacc_warmstart", "xfrc_applied"):
-        getattr(d, name)[:] = getattr(src, name)
-    d.time = src.time
+    names = ("qpos", "qvel", "act", "ctrl", "xfrc_applied")
+    if isinstance(src, dict):
+        for name in names:
+            getattr(d, name)[:] = src[name]
+    else:
+        for name in (*names, "qacc_warmstart"):
+            getattr(d, name)[:] = getattr(src, name)
+        d.time = src.time
     mujoco.mj_forward(m, d)
     ncon = nefc = 0
     t0 = time.perf_counter()
@@ -72,10 +112,11 @@ def main() -> None:
     ap.add_argument("--reach-step", type=int, default=30, help="policy step of the reach sample")
     ap.add_argument("--grasp-step", type=int, default=120, help="policy step of the grasp sample")
     ap.add_argument("--substeps", type=int, default=1000, help="timed substeps per sample")
+    ap.add_argument("--repeats", type=int, default=3, help="interleaved repeats (min counts)")
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args()
-    if not 0 < args.reach_step < args.grasp_step or args.substeps < 1:
-        ap.error("need 0 < --reach-step < --grasp-step and --substeps >= 1")
+    if not 0 < args.reach_step < args.grasp_step or args.substeps < 1 or args.repeats < 1:
+        ap.error("need 0 < --reach-step < --grasp-step, --substeps >= 1 and --repeats >= 1")
     print(f"load average {' '.join(f'{x:.2f}' for x in os.getloadavg())} before", flush=True)
     env = GraspVecEnv(4, seed=args.seed)
     for e in range(4):
@@ -97,8 +138,17 @@ def main() -> None:
               + " ".join(f"{k:>10s}" for k in STAGES))  # fmt: skip
         for e, d in enumerate(datas):
             base = None
+            runs = {v: [] for v in VARIANTS}
+            for _ in range(args.repeats):  # variants interleaved; the fastest repeat counts
+                for v in VARIANTS:
+                    if v == "no parked objects":
+                        small = own_object_model(env, e)
+                        state = mapped_state(env.sim.model, small, d, int(env.sim.active[e]))
+                        runs[v].append(profile(small, state, args.substeps))
+                    else:
+                        runs[v].append(profile(model_for(env, e, v), d, args.substeps))
             for v in VARIANTS:
-                r = profile(model_for(env, e, v), d, args.substeps)
+                r = min(runs[v], key=lambda x: x["total"])
                 base = base or r["total"]
                 rel = "" if v == "default" else f"  ({r['total'] / base:.2f} of default)"
                 print(f"{names[env.sim.active[e]][:22]:22s} {v:15s} {r['total']:6.1f} "
