@@ -28,6 +28,10 @@ def test_scripted_cube_static_lift(tmp_path, capsys):
     (summary,) = data["summaries"]
     assert summary["n"] == 1 and summary["success_rate"] == float(res["success"])
     assert data["overall"][0]["objects"] == ["cube"]
+    # --first-trial shifts the indices (and so the seeds)
+    assert evaluate.main([*argv, "--first-trial", "7"]) == 0
+    (res,) = json.loads(out.read_text())["results"]
+    assert res["index"] == 7 and res["seed"] == trial.trial_seed("cube", "static", 7)
 
 
 @pytest.mark.parametrize(
@@ -37,6 +41,7 @@ def test_scripted_cube_static_lift(tmp_path, capsys):
         (["--policy", "magic"], "--policy"),
         (["--objects", "no_such_mesh.stl"], "--objects"),
         (["--trials", "0"], "--trials"),
+        (["--first-trial", "-1"], "--first-trial"),
         (["--noise", "--both"], "--both"),
         (["--test", "squeeze"], "--test"),
         (["--policy", "learned", "--model", "no/such/model"], "--model"),

@@ -162,6 +162,9 @@ def parser() -> argparse.ArgumentParser:
                        help="with and without noise")  # fmt: skip
     ap.add_argument("--test", choices=("lift", "shake", "both"), default="lift")
     ap.add_argument("--trials", type=int, default=10, help="trials per object and condition")
+    ap.add_argument("--first-trial", type=int, default=0, metavar="I",
+                    help="trial indices I .. I+trials-1 (seeds follow the index; 0-9 are the ones "
+                         "training's evaluation selects on)")  # fmt: skip
     ap.add_argument("--config", help="env config JSON (an experiment file's env section)")
     ap.add_argument("--out", help="results JSON")
     ap.add_argument("--record", action="store_true",
@@ -175,6 +178,9 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     if args.trials < 1:
         ap.error(f"--trials must be >= 1, got {args.trials}")
+    if args.first_trial < 0:
+        ap.error(f"--first-trial must be >= 0, got {args.first_trial}")
+    indices = range(args.first_trial, args.first_trial + args.trials)
     try:
         tasks = parse_tasks(args.tasks)
     except ValueError as e:
@@ -219,7 +225,7 @@ def main(argv: list[str] | None = None) -> int:
     t_start = time.time()
     for k, (spec, task, noise, test) in enumerate(runs, 1):
         t0 = time.time()
-        res = trial.run_trials(policy_for(args.trials), spec, task, range(args.trials),
+        res = trial.run_trials(policy_for(args.trials), spec, task, indices,
                                noise=noise, test=test, config=cfg)  # fmt: skip
         results += res
         summaries.append({"obj": spec.name, "task": task, "noise": noise, "test": test,
@@ -239,7 +245,8 @@ def main(argv: list[str] | None = None) -> int:
                                 **trial.summarize(sel)})  # fmt: skip
     label = args.policy + (f" ({args.model})" if args.policy == "learned" else "")
     print(f"policy: {label}; {len(specs)} object(s): {', '.join(s.name for s in specs)}; "
-          f"{args.trials} trial(s) each; {time.time() - t_start:.0f} s")  # fmt: skip
+          f"{args.trials} trial(s) each (indices {indices.start}-{indices.stop - 1}); "
+          f"{time.time() - t_start:.0f} s")  # fmt: skip
     print(table(overall, tests))
     if len(specs) > 1:
         print()
@@ -249,6 +256,7 @@ def main(argv: list[str] | None = None) -> int:
             "policy": args.policy, "model": args.model if args.policy == "learned" else None,
             "objects": [{"name": s.name, "source": s.source} for s in specs],
             "tasks": tasks, "noise": noises, "tests": tests, "trials": args.trials,
+            "first_trial": args.first_trial,
             "env_config": cfg.to_dict(), "overall": overall, "summaries": summaries,
             "results": [r.as_dict() for r in results],
         }  # fmt: skip
