@@ -169,7 +169,7 @@ def parser() -> argparse.ArgumentParser:
     ap.add_argument("--out", help="results JSON")
     ap.add_argument("--record", action="store_true",
                     help="also record the summary in the learned model's card (policy.json: "
-                         "'evaluations', keyed by objects/tasks/noise/test/trials)")  # fmt: skip
+                         "'evaluations', keyed by this command line)")  # fmt: skip
     return ap
 
 
