@@ -32,11 +32,17 @@ def actor_tensors(model, obs_mean: np.ndarray, obs_var: np.ndarray) -> dict[str,
 
 
 def git_commit() -> str:
+    """HEAD of the checkout this code runs from, with "-dirty" if tracked files differ."""
+    here = Path(__file__).parent
     try:
-        return subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True,
-                              check=True, cwd=Path(__file__).parent).stdout.strip()  # fmt: skip
+        head = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True,
+                              check=True, cwd=here).stdout.strip()  # fmt: skip
+        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"],
+                               capture_output=True, text=True, check=True,
+                               cwd=here).stdout  # fmt: skip
     except (OSError, subprocess.CalledProcessError):
         return "unknown"
+    return head + ("-dirty" if dirty.strip() else "")
 
 
 def export_policy(model, obs_mean, obs_var, out_dir: str | Path, card: dict) -> Path:

@@ -220,6 +220,7 @@ def train(cfg: TrainConfig, run_dir: Path, resume: bool = False) -> dict:
     from grasp_learning.reward import TERMS
 
     torch.set_num_threads(cfg.torch_threads)
+    commit = git_commit()  # the code this process loaded, not whatever HEAD is at an evaluation
     run_dir.mkdir(parents=True, exist_ok=True)
     old_env = _previous_env_config(run_dir / "config.json")
     (run_dir / "config.json").write_text(json.dumps(cfg.to_dict(), indent=2) + "\n")
@@ -304,7 +305,7 @@ def train(cfg: TrainConfig, run_dir: Path, resume: bool = False) -> dict:
             if n - state["last_eval"] >= cfg.eval_every:
                 state["last_eval"] = n
                 card = {**card_base, "total_steps": n, "wall_s": state["wall_s"],
-                        "git_commit": git_commit()}  # fmt: skip
+                        "git_commit": commit}  # fmt: skip
                 ev = evaluate(self.model, self.training_env, cfg, run_dir / "last", card)
                 ev.update(steps=n, wall_s=state["wall_s"])
                 state["evals"].append(ev)
