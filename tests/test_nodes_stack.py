@@ -77,7 +77,10 @@ def test_grasps_the_cube_and_lifts_it(stack) -> None:
     assert c["secured"], f"no secured grasp within {EPISODE_S:g} s: {c}\n" + _log(children)
     res = client.lift_test(test="lift")
     assert res["success"], res
-    assert res["clearance"] > 0.05 and res["before"]["secured"], res
+    # secured before the lift: the grasp state flag may flicker while the policy keeps acting
+    # (uncapped lockstep runs on between the report and the request), its first time stays
+    assert res["clearance"] > 0.05 and res["first_secured_at"] is not None, res
+    assert res["first_secured_at"] <= res["interaction_s"], res
     # the episode is over: a second lift test is refused, and nothing changes
     ok, reason = client.request(contract.SRV_LIFT_TEST, test="lift")
     assert not ok and "already ran" in reason

@@ -104,7 +104,14 @@ def test_committed_policy_matches_the_current_layout():
     card = json.loads((SHIPPED / "policy.json").read_text())
     assert card["obs_layout_version"] == obs_layout.VERSION
     assert card["obs_layout"] == json.loads(json.dumps(obs_layout.describe()))
-    for key in ("config", "total_steps", "wall_s", "git_commit"):
+    for key in ("config", "total_steps", "wall_s", "git_commit", "evaluations"):
         assert key in card
+    # the gate's figures (scripts/evaluate_gate.sh): training objects and the unseen set
+    evals = card["evaluations"].values()
+    for objects in ("train", "test"):
+        (ev,) = [e for e in evals if f"--objects {objects} --tasks static --trials 10 --out" in
+                 e["command"] and "--first-trial" not in e["command"]]  # fmt: skip
+        assert ev["overall"][0]["n"] == (40 if objects == "train" else 140)
+        assert 0.0 <= ev["overall"][0]["success_rate"] <= 1.0
     policy = LearnedPolicy(SHIPPED)
     assert policy(np.zeros((1, obs_layout.SIZE))).shape == (1, 7)

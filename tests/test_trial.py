@@ -85,3 +85,22 @@ def test_key_state_trials_have_a_failure_at_start():
     assert s["n"] == 1 and 0.0 <= s["success_rate"] <= 1.0
     with pytest.raises(ValueError, match="unknown task"):
         trial.run_trials(ScriptedPolicy(1), cube, "juggle", [0])
+
+
+def test_summary_counts_a_clean_reopen_only_for_a_recovery_without_outer_contact():
+    def res(success, recovery, outer):
+        return trial.TrialResult(
+            obj="cube", task="close_fingers", index=0, seed=0, noise=False, test="lift",
+            success=success, reason="ok" if success else "dropped", time_held=10.0,
+            clearance=0.1, secured_at=recovery, failure_at=0.0, recovery_time=recovery,
+            outer_contact=outer, ended_early=None, interaction_s=8.0,
+        )  # fmt: skip
+
+    rows = [res(True, 1.5, False),  # recovered cleanly
+            res(True, 2.0, True),  # recovered, touching with a finger's back on the way
+            res(True, None, False),  # lifted, but never secured: not a recovery
+            res(False, None, False)]  # fmt: skip
+    s = trial.summarize(rows)
+    assert s["success_rate"] == 0.75
+    assert s["recovered_fraction"] == 0.5 and s["recovery_time_mean"] == pytest.approx(1.75)
+    assert s["clean_reopen_success"] == 0.25 and s["outer_contact_fraction"] == 0.25

@@ -205,8 +205,10 @@ def summarize(results: list[TrialResult]) -> dict:
         "recovered_fraction": (len(rec) / len(with_failure)) if with_failure else None,
         "recovery_time_mean": float(np.mean(rec)) if rec else None,
         "recovery_time_median": float(np.median(rec)) if rec else None,
+        # the key-state figure: reopened without touching the object with an outer surface
+        # and reached a secured grasp whose lift succeeded (a recovery)
         "clean_reopen_success": float(
-            np.mean([r.success and not r.outer_contact for r in results])
+            np.mean([r.recovery_time is not None and not r.outer_contact for r in results])
         ),  # fmt: skip
         "outer_contact_fraction": float(np.mean([r.outer_contact for r in results])),
     }
