@@ -1,6 +1,6 @@
 """End-to-end latency of the node stack, beside bare rclpy relays of the same messages.
 
-    python benchmarks/ros_latency.py [--seconds 10] [--domain-id 89]
+    python benchmarks/ros_latency.py [--seconds 10] [--domain-id 89] [--policy learned|scripted]
 
 1. stack latency: the three nodes as processes, free-running at real time (25 Hz clouds,
    100 Hz joint states); an observer process records when each camera_1 cloud is published (its
@@ -267,19 +267,24 @@ def main() -> int:
     ap.add_argument("--domain-id", type=int, default=89)
     ap.add_argument("--relay", choices=("perception", "policy"), help=argparse.SUPPRESS)
     ap.add_argument("--json", type=Path, default=None, help="also write the numbers here")
+    ap.add_argument("--policy", choices=("learned", "scripted"), default="learned",
+                    help="the policy node's policy (learned: models/ppo_grasp)")  # fmt: skip
     args = ap.parse_args()
     if args.relay:
         return relay(args.relay, args.domain_id)
+    model = Path(__file__).resolve().parents[1] / "models" / "ppo_grasp"
+    if args.policy == "learned" and not (model / "policy.json").is_file():
+        ap.error(f"--policy learned: no model in {model}; use --policy scripted")
+    pol = [f"policy:={args.policy}", f"model_dir:={model}"]
     _ros_setup(args.domain_id)
     load0 = os.getloadavg()
     print(f"load average before: {load0[0]:.2f} {load0[1]:.2f} {load0[2]:.2f} "
           f"({os.cpu_count()} CPUs)")  # fmt: skip
     free = {"sim_node": ["lockstep:=false", "lockstep_on_command:=false", "real_time_factor:=1.0"],
-            "perception_node": [], "policy_node": ["policy:=scripted"]}  # fmt: skip
+            "perception_node": [], "policy_node": pol}  # fmt: skip
     res = run_stack(args.domain_id, args.seconds, free)
     bare = run_bare(args.domain_id, args.seconds, res["cloud_points"])
-    lock = {"sim_node": ["real_time_factor:=0.0"], "perception_node": [],
-            "policy_node": ["policy:=scripted"]}  # fmt: skip
+    lock = {"sim_node": ["real_time_factor:=0.0"], "perception_node": [], "policy_node": pol}
     rtf_lock = run_lockstep(args.domain_id, args.seconds, lock)
     load1 = os.getloadavg()
 
@@ -298,7 +303,7 @@ def main() -> int:
               f"(max {p['process_ms_max']:.2f})")  # fmt: skip
     if "policy_node" in st:
         p = st["policy_node"]
-        print(f"  policy (scripted): median {p['infer_ms_median']:.3f} ms per observation")
+        print(f"  policy ({args.policy}): median {p['infer_ms_median']:.3f} ms per observation")
     print("\nreal-time factor:")
     print(f"  lockstep on commands, uncapped (every cloud answered): {rtf_lock:.2f}")
     for rtf, (share, n) in res["answered"].items():
@@ -314,6 +319,7 @@ def main() -> int:
             "rtf_lockstep": rtf_lock,
             "answered": {str(k): v[0] for k, v in res["answered"].items()},
             "load_before": load0, "load_after": load1, "cloud_points": res["cloud_points"],
+            "policy": args.policy,
         }, indent=2))  # fmt: skip
     return 0
 

@@ -72,8 +72,12 @@ def make_policy(kind: str, model_dir: str, fallback_scripted: bool, logger,
             pol = load_policy(model_dir)
             card = getattr(pol, "card", {})
             desc = f"learned policy from {Path(model_dir).resolve()}"
-            if card.get("steps") is not None:
-                desc += f" ({card['steps']} steps)"
+            if card.get("total_steps") is not None:
+                desc += f" ({card['total_steps']} steps)"
+            import torch
+
+            # one observation per period: a single thread skips the pool's wake-up latency
+            torch.set_num_threads(1)
             return pol, desc
         except PolicyLoadError as e:
             if not fallback_scripted:
