@@ -315,7 +315,8 @@ def train(cfg: TrainConfig, run_dir: Path, resume: bool = False) -> dict:
                             f"{json.dumps(ev['per_object'])}\n")  # fmt: skip
                 if ev["lift_success"] >= 0.9 and state["first_90_s"] is None:
                     state["first_90_s"], state["first_90_steps"] = state["wall_s"], n
-                if ev["lift_success"] >= state["best_lift"]:  # a tie: the longer-trained one
+                # a tie (up to float rounding of the mean): the longer-trained one
+                if ev["lift_success"] >= state["best_lift"] - 1e-9:
                     state["best_lift"] = ev["lift_success"]
                     if (run_dir / "best").exists():
                         shutil.rmtree(run_dir / "best")
