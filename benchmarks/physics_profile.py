@@ -38,14 +38,8 @@ VARIANTS = ("default", "multiccd off", "round condim 4", "sleep on", "no parked 
 
 
 def model_for(env: GraspVecEnv, e: int, variant: str) -> mujoco.MjModel:
-    """A copy of the shared model with simulation e's parking switches (and the variant)."""
-    sim = env.sim
-    m = sim.model.__copy__()
-    for i, (body, geoms) in enumerate(zip(sim.obj_body, sim.obj_coll, strict=True)):
-        on = i == sim.active[e]
-        m.body_gravcomp[body] = 0.0 if on else 1.0
-        m.geom_contype[geoms] = int(on)
-        m.geom_conaffinity[geoms] = int(on)
+    """Simulation e's model (its parking switches included: `Batch.get_model`), with the variant."""
+    m = env.sim.batch.get_model(e)
     if variant == "multiccd off":
         m.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_MULTICCD
     elif variant == "round condim 4":

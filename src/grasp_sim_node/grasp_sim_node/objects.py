@@ -141,9 +141,9 @@ def load_object(name_or_path: str | os.PathLike) -> ObjectSpec:
     (`scale_object`): training's size augmentation names its variants this way.
     """
     name = str(name_or_path)
-    if "@" in name and not Path(name).expanduser().exists():
-        base, _, factors = name.rpartition("@")
-        return scale_object(load_object(base), parse_scale(factors, name))
+    base = base_name(name)
+    if base != name:
+        return scale_object(load_object(base), parse_scale(name[len(base) + 1:], name))
     if name == "cube":
         return make_cube()
     if name in KNOWN_OBJECTS or name in YCB_MASS_KG or _is_ycb_id(name):
@@ -552,7 +552,7 @@ def scale_object(spec: ObjectSpec, factors) -> ObjectSpec:
 
 def base_name(name: str) -> str:
     """The object a scaled variant was made from (`cube@1.25` -> `cube`)."""
-    return name.rpartition("@")[0] if "@" in name and not Path(name).exists() else name
+    return name.rpartition("@")[0] if "@" in name and not Path(name).expanduser().exists() else name
 
 
 # --- helpers ---------------------------------------------------------------------------------
