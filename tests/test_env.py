@@ -32,13 +32,14 @@ def test_observation_layout_and_spaces(specs):
     obs, rew, term, trunc, infos = env.step(np.zeros((3, 7)))
     assert set(k for k in infos[0] if k.startswith("r/")) == {
         "r/reach", "r/align", "r/enclose", "r/contact", "r/object_speed", "r/secured_contact",
-        "r/self_collision", "r/approach",
+        "r/self_collision", "r/approach", "r/carried",
     }  # fmt: skip
 
 
-@pytest.mark.parametrize("noise", [0.0, 0.01])
-def test_vector_and_single_env_agree(specs, noise):
-    cfg = EnvConfig(p_close_fingers=0.3, p_shallow_grasp=0.3, noise_sigma=noise)
+@pytest.mark.parametrize("noise,lift_s", [(0.0, 0.0), (0.01, 0.0), (0.0, 0.2)])
+def test_vector_and_single_env_agree(specs, noise, lift_s):
+    cfg = EnvConfig(p_close_fingers=0.3, p_shallow_grasp=0.3, noise_sigma=noise,
+                    lift_seconds=lift_s, episode_seconds=0.2 if lift_s else 8.0)  # fmt: skip
     n = 3
     vec = GraspVecEnv(n, cfg, seed=9, objects=specs)
     singles = [GraspEnv(cfg, objects=specs, env_index=i, seed=9) for i in range(n)]
@@ -47,7 +48,7 @@ def test_vector_and_single_env_agree(specs, noise):
     rng = np.random.default_rng(0)
     for e in range(n):
         np.testing.assert_array_equal(obs_v[e], obs_s[e])
-    for _ in range(15):
+    for _ in range(min(15, cfg.max_steps + cfg.lift_steps)):  # one episode (lift phase incl.)
         a = rng.uniform(-0.3, 0.3, (n, 7))
         obs_v, rew_v, term_v, trunc_v, _ = vec.step(a)
         for e in range(n):
@@ -67,6 +68,53 @@ def test_truncation_after_8_seconds_and_auto_reset(specs):
     assert trunc.all() and not term.any()
     assert "terminal_observation" in infos[0] and infos[0]["episode"]["l"] == cfg.max_steps
     assert (env.steps == 0).all()
+
+
+def test_lift_phase_raises_the_wrist_like_the_lift_test(specs):
+    """After the interaction the wrist rises at LIFT_SPEED to LIFT_HEIGHT; an object the open
+    hand never touched stays on the ground, so `carried` decays with the hand's rise."""
+    from grasp_msgs_py import hand
+    from grasp_sim_node import lift
+
+    cfg = EnvConfig(episode_seconds=0.2, lift_seconds=1.8, p_close_fingers=0.0,
+                    p_shallow_grasp=0.0, reward_scales={"carried": 1.0})  # fmt: skip
+    env = GraspVecEnv(1, cfg, seed=1, objects=specs)
+    env.reset()
+    z0 = env.sim.wrist_q()[0, 2]
+    dt = env.sim.control_dt
+    carried, rises = [], []
+    for k in range(cfg.max_steps + cfg.lift_steps):
+        obs, rew, term, trunc, infos = env.step(np.zeros((1, 7)))
+        assert not term.any()
+        if k < cfg.max_steps:
+            assert infos[0]["r/carried"] == 0.0 and env.sim.wrist_q()[0, 2] == pytest.approx(z0)
+        else:
+            carried.append(infos[0]["r/carried"])
+            rises.append(env.sim.wrist_q()[0, 2] - z0)
+    assert trunc.all() and infos[0]["episode"]["l"] == cfg.max_steps + cfg.lift_steps
+    assert (env.steps == 0).all() and env.sim.vz[0] == 0.0  # auto-reset: hand home, no lift
+    rises = np.array(rises[:-1])  # the last step's state is the next episode's (auto-reset)
+    steps_up = int(np.ceil(lift.LIFT_HEIGHT / (hand.LIFT_SPEED * dt)))
+    assert rises[-1] == pytest.approx(lift.LIFT_HEIGHT, abs=3e-3)  # the servo's lag
+    assert rises[steps_up // 2] == pytest.approx(hand.LIFT_SPEED * dt * steps_up / 2, abs=6e-3)
+    big = rises > 0.03
+    assert big.any() and max(np.array(carried[:-1])[big]) < np.exp(-2.0)
+
+
+def test_lift_phase_carries_a_held_object(specs):
+    """From a shallow grasp of the apple with the fingers driven closed, the apple rises with
+    the hand and `carried` pays (nearly) 1 at the top."""
+    cfg = EnvConfig(episode_seconds=1.0, lift_seconds=2.0, reward_scales={"carried": 1.0})
+    env = GraspVecEnv(1, cfg, seed=1, objects=specs)
+    env.force_start(0, obj=1, kind="shallow_grasp")
+    env.reset()
+    z0 = env.sim.object_com()[0, 2]
+    close = np.array([[0.0, 0.0, 0.0, 0.0, 1.0, 1.0, 1.0]])
+    for _ in range(cfg.max_steps + cfg.lift_steps - 1):  # stop before the auto-reset
+        _, _, term, _, infos = env.step(close)
+        assert not term.any()
+    assert env.sim.object_com()[0, 2] - z0 > 0.14
+    assert infos[0]["r/carried"] > 0.9
 
 
 def test_zero_action_is_an_open_hand(specs):

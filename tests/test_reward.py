@@ -109,6 +109,17 @@ def test_r5_object_speed_is_zero_at_rest_and_negative_moving():
         pytest.approx(np.exp(-0.5) - 1.0))
 
 
+def test_carried_pays_for_an_object_that_rises_with_the_hand():
+    assert reward.reward_terms(inputs())["carried"][0] == 0.0  # no lift phase
+    hand_rise = np.array([0.05, 0.05, 0.05, 0.005, np.nan])
+    object_rise = np.array([0.05, 0.04, 0.0, 0.005, np.nan])
+    t = reward.reward_terms(inputs(5, hand_rise=hand_rise, object_rise=object_rise))["carried"]
+    np.testing.assert_allclose(t, [1.0, np.exp(-1.0), np.exp(-5.0), 0.0, 0.0])
+    # an object that rises faster than the hand (tossed) is not paid more than a carried one
+    up = reward.carried(np.array([0.02]), np.array([0.03]))
+    assert up[0] == 1.0
+
+
 def test_total_uses_the_paper_weights_and_terms_switch_off():
     x = inputs(d=np.zeros((1, K)), object_vel=np.array([[1.0, 0.0, 0.0]]))
     t = reward.reward_terms(x)
@@ -128,6 +139,7 @@ def test_default_config_is_the_paper_reward_with_extras_off():
     assert cfg.reward_scales["secured_contact"] == 0.0
     assert cfg.reward_scales["self_collision"] == 0.0
     assert cfg.reward_scales["approach"] == 0.0
+    assert cfg.reward_scales["carried"] == 0.0 and cfg.lift_seconds == 0.0
     with pytest.raises(ValueError, match="unknown reward terms"):
         EnvConfig.from_dict({"reward_scales": {"r9": 1.0}})
     with pytest.raises(ValueError, match="unknown environment config keys"):

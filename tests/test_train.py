@@ -73,6 +73,40 @@ def test_resume_on_another_task_restarts_selection_and_evaluates_the_base_object
     assert json.loads((run / "best" / "policy.json").read_text())["training_eval"] == ev
 
 
+def test_init_actor_warm_starts_once_from_a_shipped_policy(tmp_path):
+    """--init-actor: the shipped actor and observation statistics replace the checkpoint's (its
+    critic stays); a later resume of the same run does not load them again."""
+    from safetensors.numpy import load_file
+
+    from grasp_learning.export import actor_tensors
+
+    cfg = TrainConfig.from_file(SMOKE)
+    train(cfg, tmp_path / "a")
+    shipped = load_file(str(tmp_path / "a" / "best" / "policy.safetensors"))
+    cfg.seed = 2
+    train(cfg, tmp_path / "b")
+    with pytest.raises(SystemExit, match="needs --resume"):
+        train(cfg, tmp_path / "b", init_actor=tmp_path / "a" / "best")
+    import torch
+
+    critic = torch.load(tmp_path / "b" / "checkpoint.pt", weights_only=True)["policy"]
+    for total, expect_copy in ((128, True), (192, False)):
+        cfg.total_timesteps = total
+        out = train(cfg, tmp_path / "b", resume=True, init_actor=tmp_path / "a" / "best")
+        got = {k: v.numpy() for k, v in actor_tensors(
+            out["model"], out["venv"].obs_rms.mean, out["venv"].obs_rms.var).items()}
+        same = all(np.array_equal(got[k], shipped[k]) for k in shipped)
+        assert same == expect_copy  # the first: nothing trained after the copy (128 reached)
+        assert out["state"]["init_actor"] == {"from": str(tmp_path / "a" / "best"), "steps": 128}
+        if expect_copy:
+            vf = out["model"].policy.value_net.weight.detach()
+            assert torch.equal(vf, critic["value_net.weight"])  # run b's own critic
+    bad = tmp_path / "bad"
+    bad.mkdir()
+    with pytest.raises(SystemExit, match="init-actor"):
+        train(cfg, tmp_path / "a", resume=True, init_actor=bad)
+
+
 def test_loading_refuses_a_layout_mismatch_and_corrupt_files(tmp_path):
     run = tmp_path / "run"
     train(TrainConfig.from_file(SMOKE), run)
@@ -115,3 +149,15 @@ def test_committed_policy_matches_the_current_layout():
         assert 0.0 <= ev["overall"][0]["success_rate"] <= 1.0
     policy = LearnedPolicy(SHIPPED)
     assert policy(np.zeros((1, obs_layout.SIZE))).shape == (1, 7)
+
+
+def test_resumed_progress_csv_gains_new_columns(tmp_path):
+    """A run resumed by a version that logs another reward term keeps its old rows."""
+    from grasp_learning.train import _extend_columns
+
+    path = tmp_path / "progress.csv"
+    path.write_text("steps,r/reach\n100,0.5\n200,0.6\n")
+    _extend_columns(path, ["steps", "r/reach", "r/carried"])
+    assert path.read_text().splitlines() == ["steps,r/reach,r/carried", "100,0.5,", "200,0.6,"]
+    with pytest.raises(SystemExit, match="r/reach"):
+        _extend_columns(path, ["steps", "r/carried"])

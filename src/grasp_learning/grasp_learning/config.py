@@ -24,12 +24,18 @@ EXTRA_REWARD_SCALES = {
     "secured_contact": 0.0,  # 1 while inner contacts on >= 2 parts incl. finger 3 or palm
     "self_collision": 0.0,  # -1 on the step that ends an episode by self-collision
     "approach": 0.0,  # exp(-mean_i d_i / 0.1 m): a reach signal that lasts from 30 cm away
+    "carried": 0.0,  # in the training lift phase: exp(-lag / 1 cm) of the object behind the hand
 }
 
 
 @dataclass
 class EnvConfig:
     episode_seconds: float = 8.0  # the paper's 8 s of interaction
+    # A training lift phase after the interaction (0 = none, the paper's episodes): the wrist
+    # rises as in the lift test (LIFT_SPEED up to LIFT_HEIGHT, then holds) while the policy keeps
+    # acting, so that a grasp that only presses the object onto the ground is seen to fail.
+    # The trial runner always runs episode_seconds of interaction, then the lift test itself.
+    lift_seconds: float = 0.0
     n_substeps: int = 20  # 500 Hz PD substeps per policy step: 25 Hz policy
     action: ActionScale = field(default_factory=ActionScale)
     action_cutoff_hz: float = 2.76  # low-pass of the actions (alpha 0.5 at 25 Hz)
@@ -49,8 +55,18 @@ class EnvConfig:
     nthread: int = 2  # mujoco.batch threads
 
     @property
+    def control_dt(self) -> float:
+        return 0.002 * self.n_substeps
+
+    @property
     def max_steps(self) -> int:
-        return int(round(self.episode_seconds / (0.002 * self.n_substeps)))
+        """Steps of interaction (the trial runner's episode)."""
+        return int(round(self.episode_seconds / self.control_dt))
+
+    @property
+    def lift_steps(self) -> int:
+        """Steps of the training lift phase after the interaction (a training episode's tail)."""
+        return int(round(self.lift_seconds / self.control_dt))
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)

@@ -8,6 +8,8 @@ single env with `env_index=i` repeats exactly what environment i of a vector env
 One step: filter the action -> PD targets -> 20 substeps of MuJoCo -> ray-cast both cameras ->
 perception (Eq. 7 noise, colour segmentation, dense cloud, key points, d/V, 32 points) ->
 reward terms from those same products -> termination (self-collision, hand on the ground).
+With `lift_seconds` > 0 a training episode ends with a lift phase: the wrist rises as in the
+lift test while the policy keeps acting, and the `carried` term checks the object comes along.
 """
 
 from __future__ import annotations
@@ -24,7 +26,7 @@ from grasp_perception_node.noise import add_noise
 from grasp_perception_node.observation import Perception, PerceptionResult
 from grasp_perception_node.segmentation import rgb8
 from grasp_policy_node.action_filter import ActionFilter
-from grasp_sim_node import key_states
+from grasp_sim_node import key_states, lift
 from grasp_sim_node import objects as objmod
 from grasp_sim_node.grasp_state import secured_contacts
 from grasp_sim_node.object_spec import ObjectSpec
@@ -73,6 +75,8 @@ class GraspVecEnv:
         self.starts: list[EpisodeStart] = [EpisodeStart(0, "normal", "static")] * n_envs
         self.last: PerceptionResult | None = None
         self.obs = np.zeros((n_envs, obs_layout.SIZE), np.float32)
+        # wrist z and object centre-of-mass z when each env's lift phase began (nan: not begun)
+        self.lift_ref = np.full((n_envs, 2), np.nan)
         # A fixed start may be requested for the next reset of an env (trial runner, tests).
         self._forced: dict[int, dict] = {}
 
@@ -143,6 +147,7 @@ class GraspVecEnv:
         self.perception.reset(ids, q, tau)
         self.steps[ids] = 0
         self.returns[ids] = 0.0
+        self.lift_ref[ids] = np.nan
         res = self._perceive(ids)
         self.obs[ids] = res.obs
         return self.obs[ids].copy()
@@ -176,19 +181,28 @@ class GraspVecEnv:
         a = self.filter(np.asarray(action, dtype=float).reshape(self.n_envs, -1))
         v, f = actions.to_physical(a, self.cfg.action)
         sim = self.sim
+        lifting = self.steps >= self.cfg.max_steps  # the interaction is over: lift phase
+        if lifting.any():
+            self._lift_command(lifting)
         sim.set_command(v, f)
         sim.step()
         self.steps += 1
         res = self._perceive(np.arange(self.n_envs))
         c = sim.contacts()
         secured = secured_contacts(c.inner_parts)
+        object_vel = sim.object_vel()[:, :3]
+        hand_rise = object_rise = None
+        if lifting.any():
+            object_vel[:, 2] -= np.where(lifting, sim.vz, 0.0)  # relative to the rising hand
+            hand_rise = np.where(lifting, sim.wrist_q()[:, 2] - self.lift_ref[:, 0], np.nan)
+            object_rise = np.where(lifting, sim.object_com()[:, 2] - self.lift_ref[:, 1], np.nan)
         terms = reward.reward_terms(
             reward.RewardInputs(
                 d=res.d, v=res.v, normals=res.normals, keypoints=res.keypoints,
                 dense=res.dense, dense_mask=res.dense_mask, tau=sim.finger_tau(),
                 motor_qdot=sim.motor_qdot(), finger_contact=c.fingers,
-                object_vel=sim.object_vel()[:, :3], secured_contacts=secured,
-                self_collision=c.self_collision,
+                object_vel=object_vel, secured_contacts=secured,
+                self_collision=c.self_collision, hand_rise=hand_rise, object_rise=object_rise,
             )
         )  # fmt: skip
         rew = reward.total_reward(terms, self.cfg.reward_scales)
@@ -198,10 +212,22 @@ class GraspVecEnv:
             terminated |= c.self_collision
         if self.cfg.terminate_on_ground:
             terminated |= c.ground
-        truncated = (self.steps >= self.cfg.max_steps) & ~terminated
+        truncated = (self.steps >= self.cfg.max_steps + self.cfg.lift_steps) & ~terminated
         self.last, self.last_contacts = res, c
         self.obs = res.obs.astype(np.float32)
         return self.obs.copy(), rew, terminated, truncated, terms, c
+
+    def _lift_command(self, lifting: np.ndarray) -> None:
+        """The lift test's wrist motion for the envs in their lift phase: LIFT_SPEED until the
+        wrist has risen LIFT_HEIGHT (by step count, exact to the substep), then hold."""
+        sim = self.sim
+        begin = lifting & np.isnan(self.lift_ref[:, 0])
+        if begin.any():
+            self.lift_ref[begin, 0] = sim.wrist_q()[begin, 2]
+            self.lift_ref[begin, 1] = sim.object_com()[begin, 2]
+        dt = sim.control_dt
+        done = (self.steps[lifting] - self.cfg.max_steps) * hand.LIFT_SPEED * dt
+        sim.vz[lifting] = np.clip((lift.LIFT_HEIGHT - done) / dt, 0.0, hand.LIFT_SPEED)
 
     def step(self, action: np.ndarray):
         """Returns obs (E, SIZE) float32, reward (E,), terminated (E,), truncated (E,), infos.

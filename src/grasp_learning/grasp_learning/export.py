@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 import torch
-from safetensors.torch import save_file
+from safetensors.torch import load_file, save_file
 
 from grasp_msgs_py import obs_layout
 from grasp_policy_node.policy import CARD, WEIGHTS, LearnedPolicy
@@ -29,6 +29,26 @@ def actor_tensors(model, obs_mean: np.ndarray, obs_var: np.ndarray) -> dict[str,
     out["obs_rms.mean"] = torch.as_tensor(np.asarray(obs_mean, dtype=np.float64))
     out["obs_rms.var"] = torch.as_tensor(np.asarray(obs_var, dtype=np.float64))
     return out
+
+
+def load_actor(model, venv, model_dir: str | Path) -> None:
+    """The inverse of `actor_tensors`: a shipped policy's actor and observation statistics into
+    an SB3 model and its VecNormalize (a warm start; the critic and log std stay the model's)."""
+    LearnedPolicy(model_dir)  # the card, layout version and weights check out first
+    w = load_file(str(Path(model_dir) / WEIGHTS))
+    pol = model.policy
+    linear = [m for m in pol.mlp_extractor.policy_net if isinstance(m, torch.nn.Linear)]
+    with torch.no_grad():
+        for i, layer in enumerate(linear + [pol.action_net]):
+            for part in ("weight", "bias"):
+                src = w[f"actor.{2 * i}.{part}"]
+                dst = getattr(layer, part)
+                if src.shape != dst.shape:
+                    raise ValueError(f"{model_dir}: actor.{2 * i}.{part} has shape "
+                                     f"{tuple(src.shape)}, the model {tuple(dst.shape)}")
+                dst.copy_(src)
+    venv.obs_rms.mean = w["obs_rms.mean"].numpy().astype(np.float64)
+    venv.obs_rms.var = w["obs_rms.var"].numpy().astype(np.float64)
 
 
 def git_commit() -> str:

@@ -8,7 +8,8 @@ term off, as the ablation needs). Choices where the paper is silent, written dow
   is left out. qdot is the motor joint velocity.
 - r3 uses the convex hull of the 16 key points ('QJ' joggles coplanar sets, e.g. an open hand)
   and counts the dense (segmented) object points inside it; 0 when no object point is seen.
-- r5 uses the object's linear velocity (m/s) in the world.
+- r5 uses the object's linear velocity (m/s) in the world; in a training lift phase, minus the
+  wrist's commanded lift rate (a carried object is at rest relative to the hand).
 """
 
 from __future__ import annotations
@@ -21,6 +22,8 @@ from scipy.spatial import ConvexHull, QhullError
 from grasp_msgs_py import hand
 
 APPROACH_LENGTH = 0.1  # m, length scale of the extra approach term
+CARRY_MIN_RISE = 0.01  # m the hand must have risen before the carried term pays
+CARRY_LAG = 0.01  # m, length scale of the carried term's lag of the object behind the hand
 
 TERMS = (
     "reach",
@@ -31,6 +34,7 @@ TERMS = (
     "secured_contact",
     "self_collision",
     "approach",
+    "carried",
 )
 
 
@@ -48,6 +52,19 @@ class RewardInputs:
     object_vel: np.ndarray  # (E, 3) m/s
     secured_contacts: np.ndarray  # (E,) bool, the secured-grasp contact condition
     self_collision: np.ndarray  # (E,) bool
+    hand_rise: np.ndarray | None = None  # (E,) m the wrist rose in the lift phase (nan: none)
+    object_rise: np.ndarray | None = None  # (E,) m the object's centre of mass rose meanwhile
+
+
+def carried(hand_rise: np.ndarray | None, object_rise: np.ndarray | None) -> np.ndarray:
+    """exp(-lag / CARRY_LAG), lag = how far the object stays behind the rising hand; 0 before
+    the hand has risen CARRY_MIN_RISE and outside a lift phase (nan rise)."""
+    if hand_rise is None or object_rise is None:
+        raise ValueError("the carried term needs hand_rise and object_rise")
+    with np.errstate(invalid="ignore"):
+        on = hand_rise >= CARRY_MIN_RISE  # nan compares False
+    lag = np.clip(np.nan_to_num(hand_rise - object_rise), 0.0, None)
+    return np.where(on, np.exp(-lag / CARRY_LAG), 0.0)
 
 
 HULL_BOX_MARGIN = 1e-3  # m: points farther outside the key points' box are outside the hull
@@ -98,6 +115,10 @@ def reward_terms(x: RewardInputs) -> dict[str, np.ndarray]:
         "self_collision": -x.self_collision.astype(float),
         # extra: a reach signal that does not fade with distance as r1's exp(-sum of 16 d) does
         "approach": np.where(seen, np.exp(-x.d.mean(1) / APPROACH_LENGTH), 0.0),
+        # extra: the lift phase's check that the grasp carries the object off the ground
+        "carried": (
+            np.zeros(len(seen)) if x.hand_rise is None else carried(x.hand_rise, x.object_rise)
+        ),
     }
 
 

@@ -8,6 +8,7 @@ project's own vector environment (all envs in one process, physics and rays on b
     grasp_train --config configs/ppo_full.json --run runs/ppo_full            # start
     grasp_train --config configs/ppo_full.json --run runs/ppo_full --resume   # go on
     grasp_train ... --export models/ppo_grasp                                 # ship the best
+    grasp_train --config C --run R --resume --init-actor models/ppo_grasp     # warm start
 
 Logs: runs/<name>/progress.csv and TensorBoard (every reward term separately, Fig. 8), the
 periodic evaluation (lift success on the training objects only, never the unseen set) in
@@ -188,6 +189,25 @@ def _previous_env_config(path: Path) -> dict | None:
         return None
 
 
+def _extend_columns(path: Path, columns: list[str]) -> None:
+    """Rewrite a run's progress.csv under `columns` if a newer version added some (a resumed run
+    logs a new reward term): old rows get empty cells there; nothing is dropped."""
+    with open(path, newline="") as f:
+        rows = list(csv.reader(f))
+    if not rows or rows[0] == columns:
+        return
+    missing = [c for c in rows[0] if c not in columns]
+    if missing:
+        raise SystemExit(f"{path}: columns {missing} are not logged by this version")
+    old = [dict(zip(rows[0], r, strict=False)) for r in rows[1:]]
+    tmp = path.with_suffix(".tmp")
+    with open(tmp, "w", newline="") as f:
+        out = csv.writer(f)
+        out.writerow(columns)
+        out.writerows([[r.get(c, "") for c in columns] for r in old])
+    os.replace(tmp, path)
+
+
 # ----------------------------------------------------------------------------- evaluation
 def evaluate(model, venv, cfg: TrainConfig, out_dir: Path, card: dict) -> dict:
     """Lift success of the current policy on the training objects (static, noise-free).
@@ -211,7 +231,8 @@ def evaluate(model, venv, cfg: TrainConfig, out_dir: Path, card: dict) -> dict:
 
 
 # ----------------------------------------------------------------------------- the loop
-def train(cfg: TrainConfig, run_dir: Path, resume: bool = False) -> dict:
+def train(cfg: TrainConfig, run_dir: Path, resume: bool = False,
+          init_actor: Path | None = None) -> dict:
     from stable_baselines3.common.callbacks import BaseCallback
     from torch.utils.tensorboard import SummaryWriter
     from tqdm import tqdm
@@ -239,11 +260,29 @@ def train(cfg: TrainConfig, run_dir: Path, resume: bool = False) -> dict:
             print(f"the environment config changed since the checkpoint; best lift so far "
                   f"({state['best_lift']:.2f}) is not carried over")
             state["best_lift"] = -1.0
+    if init_actor is not None:
+        if not resume:
+            raise SystemExit("--init-actor needs --resume (the checkpoint gives the critic)")
+        if "init_actor" in state:  # applied when the run began; this is a later resume
+            print(f"--init-actor ignored: {state['init_actor']['from']} was loaded at "
+                  f"{state['init_actor']['steps']} steps already")
+        else:
+            from grasp_learning.export import load_actor
+            from grasp_policy_node.policy import PolicyLoadError
+
+            try:
+                load_actor(model, venv, init_actor)
+            except (PolicyLoadError, ValueError, KeyError) as e:
+                raise SystemExit(f"--init-actor {init_actor}: {e}") from e
+            state["init_actor"] = {"from": str(init_actor), "steps": int(model.num_timesteps)}
+            print(f"actor and observation statistics from {init_actor}")
     writer = SummaryWriter(str(run_dir / "tb"))
     csv_path = run_dir / "progress.csv"
     columns = ["steps", "wall_s", "fps", "ep_return", "ep_length", "ep_self_collision"] + [
         f"r/{t}" for t in TERMS] + ["policy_loss", "value_loss", "approx_kl", "std"]  # fmt: skip
     new_csv = not (resume and csv_path.exists())
+    if not new_csv:
+        _extend_columns(csv_path, columns)
     csv_file = open(csv_path, "a" if not new_csv else "w", newline="")
     csv_out = csv.writer(csv_file)
     if new_csv:
@@ -361,6 +400,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--config", help="experiment JSON (configs/*.json); default: built-in")
     ap.add_argument("--run", default="runs/ppo_full", help="run directory (logs, checkpoints)")
     ap.add_argument("--resume", action="store_true", help="continue from <run>/checkpoint.pt")
+    ap.add_argument("--init-actor", type=Path, metavar="MODEL_DIR",
+                    help="with --resume, once: replace the checkpoint's actor and observation "
+                         "statistics by a shipped policy's (a warm start)")
     ap.add_argument("--total-timesteps", type=int, help="override total_timesteps")
     ap.add_argument("--export", help="after training, copy <run>/best to this model directory")
     args = ap.parse_args(argv)
@@ -369,7 +411,7 @@ def main(argv: list[str] | None = None) -> int:
         if args.total_timesteps <= 0:
             ap.error("--total-timesteps must be positive")
         cfg.total_timesteps = args.total_timesteps
-    out = train(cfg, Path(args.run), resume=args.resume)
+    out = train(cfg, Path(args.run), resume=args.resume, init_actor=args.init_actor)
     if args.export:
         src = Path(args.run) / "best"
         if not src.exists():
