@@ -175,6 +175,34 @@ def test_baseline_grasps_cube_and_passes_lift(sim):
     assert res.clearance > 0.1
 
 
+def test_counters_only_on_the_last_substep_change_nothing(cube):
+    """Contact counters are computed on each step call's last substep only: the trajectory and
+    the counters equal those of computing them on every substep (a timed force splits a call
+    into chunks; the lift test steps 10 substeps at a time)."""
+
+    def run(every_substep: bool):
+        sim = GraspSim([cube], n_envs=2)
+        if every_substep:  # detached from the batch: the sensor switch is never set
+            sim.disableflags = np.zeros_like(sim.disableflags)
+        sim.reset(np.arange(2), np.zeros(2, int), np.array([[0.3, 0.05], [0.28, -0.03]]),
+                  obj_yaw=[0.2, -0.4])  # fmt: skip
+        _baseline_episode(sim, BaselineParams(threshold=0.03, torque=1.6), steps=120)
+        counts = [sim.sensordata.copy()]
+        sim.apply_force([1], np.array([[0.0, 2.0, 0.0]]), duration=0.05)  # ends mid-call
+        for _ in range(3):
+            sim.step()
+            counts.append(sim.sensordata.copy())
+        res = lift.lift_test(sim)
+        return sim.qpos.copy(), np.array(counts), [r.as_dict() for r in res]
+
+    qpos, counts, lifted = run(every_substep=False)
+    ref_qpos, ref_counts, ref_lifted = run(every_substep=True)
+    assert counts[0].sum() > 0 and lifted[0]["success"]  # it grasped: contacts were counted
+    np.testing.assert_array_equal(qpos, ref_qpos)
+    np.testing.assert_array_equal(counts, ref_counts)
+    assert lifted == ref_lifted
+
+
 def test_camera_points_lie_on_true_surface(sim, cube):
     sim.reset([0], [0], np.array([[0.3, 0.1]]), obj_yaw=[0.5])
     cl = sim.cast()

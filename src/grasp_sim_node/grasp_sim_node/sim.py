@@ -22,6 +22,7 @@ from grasp_sim_node.object_spec import ObjectSpec
 RAY_GROUPS = np.array([1, 0, 0, 0, 0, 0], dtype=np.uint8)  # MuJoCo casts ground/hand (group 0)
 GRAVITY = 9.81
 SKY = np.array([0.0, 0.0, 1.0])  # direction of the padding rays of an ROI cast (never used)
+SENSORS_OFF = int(mujoco.mjtDisableBit.mjDSBL_SENSOR)
 
 
 @dataclass
@@ -147,6 +148,7 @@ class GraspSim:
             self.gravcomp = b.expand("body_gravcomp")
             self.contype = b.expand("geom_contype")
             self.conaffinity = b.expand("geom_conaffinity")
+        self.disableflags = b.expand("opt.disableflags")  # per simulation: sensors off/on
         self.vz = np.zeros(n_envs)
         self.dist = Disturbances(
             np.zeros((n_envs, 3)), np.zeros(n_envs, np.int64), np.zeros((n_envs, 3)),
@@ -261,12 +263,21 @@ class GraspSim:
         if d.drive_on[ids].any():  # the carried drive lets go at the first hand contact
             touching = self.contacts().geom_counts.sum(1) > 0
             d.drive_on[ids] &= ~touching[ids]
+        sel = None if env_ids is None else ids
         while n > 0:
             rem = d.remaining[ids]
             rem = rem[rem > 0]
             chunk = int(min(n, rem.min())) if len(rem) else n
             self._apply_object_forces()
-            self.batch.step(ids=None if env_ids is None else ids, nstep=chunk)
+            # the contact counters are read only after the call's last substep and feed nothing
+            # back into the dynamics: the substeps before it skip them (same trajectory)
+            quiet = chunk - 1 if chunk == n else chunk
+            if quiet:
+                self.disableflags[ids] |= SENSORS_OFF
+                self.batch.step(ids=sel, nstep=quiet)
+                self.disableflags[ids] &= ~SENSORS_OFF
+            if chunk > quiet:
+                self.batch.step(ids=sel, nstep=1)
             d.remaining[ids] = np.maximum(d.remaining[ids] - chunk, 0)
             d.force[ids[d.remaining[ids] == 0]] = 0.0
             n -= chunk
