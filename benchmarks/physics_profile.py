@@ -4,8 +4,11 @@ The scripted baseline drives one simulation per training object; at two moments 
 step and a grasping step) each simulation's state is copied into a single `MjData` whose model
 carries that simulation's parking switches, and `mj_step` runs `--substeps` times from it with
 MuJoCo's own stage timers (the fastest of `--repeats` interleaved runs). Printed per stage:
-microseconds per substep, with the contact count and constraint rows. Variants (measurement
-only; each changes the simulation, which is why the project does not use them): multi-contact
+microseconds per substep, with the contact count and constraint rows. "sensors off" skips the
+contact counters, which feed nothing back into the dynamics: `GraspSim.step` computes them
+only on each call's last substep, so 19 of a control step's 20 substeps cost that. The other
+variants (measurement only; each changes the simulation, which is why the project does not
+use them): multi-contact
 collision off (one contact per geom pair), round objects at condim 4 (no rolling friction),
 MuJoCo's sleeping of resting bodies (the parked objects, and a resting object before the hand
 arrives), and a model holding only the simulation's own object (no parked objects: the same
@@ -34,13 +37,16 @@ STAGES = {
     "solver": "mjTIMER_CONSTRAINT", "velocity": "mjTIMER_VELOCITY",
     "actuation": "mjTIMER_ACTUATION", "advance": "mjTIMER_ADVANCE",
 }  # fmt: skip
-VARIANTS = ("default", "multiccd off", "round condim 4", "sleep on", "no parked objects")
+VARIANTS = ("default", "sensors off", "multiccd off", "round condim 4", "sleep on",
+            "no parked objects")
 
 
 def model_for(env: GraspVecEnv, e: int, variant: str) -> mujoco.MjModel:
     """Simulation e's model (its parking switches included: `Batch.get_model`), with the variant."""
     m = env.sim.batch.get_model(e)
-    if variant == "multiccd off":
+    if variant == "sensors off":
+        m.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_SENSOR
+    elif variant == "multiccd off":
         m.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_MULTICCD
     elif variant == "round condim 4":
         m.geom_condim[m.geom_condim == 6] = 4

@@ -95,7 +95,7 @@ class PerceptionNode(Node):
         self.publish_debug = bool(g("publish_debug"))
         self.drops = services.DropLog(self.get_logger().error, float(g("log_throttle_s")))
         self.counts = {"pairs": 0, "observations": 0, "repeated": 0, "inexact_joint_state": 0,
-                       "episodes": 0}  # fmt: skip
+                       "episodes": 0, "waiting_for_object_info": 0}  # fmt: skip
         self.last_ns = -1
         self.proc_ms: deque[float] = deque(maxlen=200)
 
@@ -248,10 +248,13 @@ class PerceptionNode(Node):
     def _drain(self) -> None:
         while self.ready:
             ns, clouds = next(iter(self.ready.items()))
-            if self.perception is None:
+            if self.perception is None:  # at startup, before the latched info is matched
                 del self.ready[ns]
-                self.drops.drop("no_object_info", "dropped a cloud pair: no object info yet "
-                                f"on {services.OBJECT_INFO} (the object's colour is unknown)")
+                self.counts["waiting_for_object_info"] += 1
+                if self.counts["waiting_for_object_info"] == 1:
+                    self.get_logger().info(f"waiting for the object info on "
+                                           f"{services.OBJECT_INFO}: clouds are skipped until "
+                                           "the object's colour is known")  # fmt: skip
                 continue
             js, exact = self._joint_state_for(ns)
             if js is None:
