@@ -129,7 +129,8 @@ def _title(col: str, weights: dict[str, float] | None = None) -> str:
         return "episode return"
     term = col[2:]
     w = (weights or {}).get(term)
-    return f"r: {term.replace('_', ' ')}" + ("" if w is None else f" (weight {w:g})")
+    # the run directory's config: a resumed lineage may have used other weights before
+    return f"r: {term.replace('_', ' ')}" + ("" if w is None else f" (final weight {w:g})")
 
 
 def plot_runs(runs: dict[str, dict], evals: dict[str, dict | None], out: Path,
