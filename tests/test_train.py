@@ -97,10 +97,19 @@ def test_init_actor_warm_starts_once_from_a_shipped_policy(tmp_path):
             out["model"], out["venv"].obs_rms.mean, out["venv"].obs_rms.var).items()}
         same = all(np.array_equal(got[k], shipped[k]) for k in shipped)
         assert same == expect_copy  # the first: nothing trained after the copy (128 reached)
-        assert out["state"]["init_actor"] == {"from": str(tmp_path / "a" / "best"), "steps": 128}
+        assert out["state"]["init_actor"] == {"from": str(tmp_path / "a" / "best"), "steps": 128,
+                                              "run": str(tmp_path / "b")}  # fmt: skip
         if expect_copy:
             vf = out["model"].policy.value_net.weight.detach()
             assert torch.equal(vf, critic["value_net.weight"])  # run b's own critic
+    # a continuation in another run directory from b's checkpoint: applied there again
+    (tmp_path / "c").mkdir()
+    for f in ("checkpoint.pt", "config.json"):
+        (tmp_path / "c" / f).write_bytes((tmp_path / "b" / f).read_bytes())
+    out = train(cfg, tmp_path / "c", resume=True, init_actor=tmp_path / "a" / "best")
+    got = actor_tensors(out["model"], out["venv"].obs_rms.mean, out["venv"].obs_rms.var)
+    assert all(np.array_equal(got[k].numpy(), shipped[k]) for k in shipped)
+    assert out["state"]["init_actor"]["run"] == str(tmp_path / "c")
     bad = tmp_path / "bad"
     bad.mkdir()
     with pytest.raises(SystemExit, match="init-actor"):

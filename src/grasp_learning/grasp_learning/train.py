@@ -263,9 +263,10 @@ def train(cfg: TrainConfig, run_dir: Path, resume: bool = False,
     if init_actor is not None:
         if not resume:
             raise SystemExit("--init-actor needs --resume (the checkpoint gives the critic)")
-        if "init_actor" in state:  # applied when the run began; this is a later resume
-            print(f"--init-actor ignored: {state['init_actor']['from']} was loaded at "
-                  f"{state['init_actor']['steps']} steps already")
+        done = state.get("init_actor")
+        if done and done.get("run") == str(run_dir):  # applied when this run began
+            print(f"--init-actor ignored: {done['from']} was loaded into {run_dir} at "
+                  f"{done['steps']} steps already")
         else:
             from grasp_learning.export import load_actor
             from grasp_policy_node.policy import PolicyLoadError
@@ -274,7 +275,8 @@ def train(cfg: TrainConfig, run_dir: Path, resume: bool = False,
                 load_actor(model, venv, init_actor)
             except (PolicyLoadError, ValueError, KeyError) as e:
                 raise SystemExit(f"--init-actor {init_actor}: {e}") from e
-            state["init_actor"] = {"from": str(init_actor), "steps": int(model.num_timesteps)}
+            state["init_actor"] = {"from": str(init_actor), "steps": int(model.num_timesteps),
+                                   "run": str(run_dir)}  # fmt: skip
             print(f"actor and observation statistics from {init_actor}")
     writer = SummaryWriter(str(run_dir / "tb"))
     csv_path = run_dir / "progress.csv"
