@@ -403,8 +403,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--run", default="runs/ppo_full", help="run directory (logs, checkpoints)")
     ap.add_argument("--resume", action="store_true", help="continue from <run>/checkpoint.pt")
     ap.add_argument("--init-actor", type=Path, metavar="MODEL_DIR",
-                    help="with --resume, once: replace the checkpoint's actor and observation "
-                         "statistics by a shipped policy's (a warm start)")
+                    help="with --resume, once per run directory: replace the checkpoint's "
+                         "actor and observation statistics by a shipped policy's (a warm start)")
     ap.add_argument("--total-timesteps", type=int, help="override total_timesteps")
     ap.add_argument("--export", help="after training, copy <run>/best to this model directory")
     args = ap.parse_args(argv)
