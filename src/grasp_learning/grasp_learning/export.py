@@ -19,13 +19,19 @@ from grasp_msgs_py import obs_layout
 from grasp_policy_node.policy import CARD, WEIGHTS, LearnedPolicy
 
 
-def actor_tensors(model, obs_mean: np.ndarray, obs_var: np.ndarray) -> dict[str, torch.Tensor]:
+def actor_layers(model) -> dict[str, torch.nn.Linear]:
+    """The SB3 policy's mean network by shipped name: `actor.0`, `actor.2`, ... (the hidden
+    layers, then the action layer; the odd indices are the activations)."""
     pol = model.policy
-    out: dict[str, torch.Tensor] = {}
     linear = [m for m in pol.mlp_extractor.policy_net if isinstance(m, torch.nn.Linear)]
-    for i, layer in enumerate(linear + [pol.action_net]):
-        out[f"actor.{2 * i}.weight"] = layer.weight.detach().cpu().float().contiguous()
-        out[f"actor.{2 * i}.bias"] = layer.bias.detach().cpu().float().contiguous()
+    return {f"actor.{2 * i}": layer for i, layer in enumerate(linear + [pol.action_net])}
+
+
+def actor_tensors(model, obs_mean: np.ndarray, obs_var: np.ndarray) -> dict[str, torch.Tensor]:
+    out: dict[str, torch.Tensor] = {}
+    for name, layer in actor_layers(model).items():
+        out[f"{name}.weight"] = layer.weight.detach().cpu().float().contiguous()
+        out[f"{name}.bias"] = layer.bias.detach().cpu().float().contiguous()
     out["obs_rms.mean"] = torch.as_tensor(np.asarray(obs_mean, dtype=np.float64))
     out["obs_rms.var"] = torch.as_tensor(np.asarray(obs_var, dtype=np.float64))
     return out
@@ -36,15 +42,13 @@ def load_actor(model, venv, model_dir: str | Path) -> None:
     an SB3 model and its VecNormalize (a warm start; the critic and log std stay the model's)."""
     LearnedPolicy(model_dir)  # the card, layout version and weights check out first
     w = load_file(str(Path(model_dir) / WEIGHTS))
-    pol = model.policy
-    linear = [m for m in pol.mlp_extractor.policy_net if isinstance(m, torch.nn.Linear)]
     with torch.no_grad():
-        for i, layer in enumerate(linear + [pol.action_net]):
+        for name, layer in actor_layers(model).items():
             for part in ("weight", "bias"):
-                src = w[f"actor.{2 * i}.{part}"]
+                src = w[f"{name}.{part}"]
                 dst = getattr(layer, part)
                 if src.shape != dst.shape:
-                    raise ValueError(f"{model_dir}: actor.{2 * i}.{part} has shape "
+                    raise ValueError(f"{model_dir}: {name}.{part} has shape "
                                      f"{tuple(src.shape)}, the model {tuple(dst.shape)}")
                 dst.copy_(src)
     venv.obs_rms.mean = w["obs_rms.mean"].numpy().astype(np.float64)
