@@ -117,6 +117,46 @@ def test_lift_phase_carries_a_held_object(specs):
     assert infos[0]["r/carried"] > 0.9
 
 
+def test_frozen_lift_phase_holds_the_last_targets_like_the_lift_test(specs):
+    """With `lift_frozen` the lift phase runs the lift test's command: the finger targets of
+    the last interaction step, no wrist motion but the rise, whatever the policy outputs.
+    Without it, the same lift-phase actions change what happens."""
+    close = np.array([[0.0, 0.0, 0.0, 0.0, 1.0, 1.0, 1.0]])
+    wild = np.random.default_rng(3).uniform(-1, 1, (60, 1, 7))
+
+    def run(frozen: bool, lift_actions: np.ndarray | None):
+        cfg = EnvConfig(episode_seconds=1.0, lift_seconds=2.0, lift_frozen=frozen,
+                        reward_scales={"carried": 1.0})  # fmt: skip
+        env = GraspVecEnv(1, cfg, seed=1, objects=specs)
+        env.force_start(0, obj=1, kind="shallow_grasp")
+        env.reset()
+        sim = env.sim
+        for _ in range(cfg.max_steps):
+            env.step(close)
+        ctrl_end = sim.ctrl[0, sim.act_finger].copy()
+        wrist_end = sim.wrist_q()[0].copy()
+        fingers, wrist, carried = [], [], []
+        for k in range(cfg.lift_steps - 1):  # stop before the auto-reset
+            a = close if lift_actions is None else lift_actions[k]
+            _, _, term, _, infos = env.step(a)
+            assert not term.any()
+            fingers.append(sim.ctrl[0, sim.act_finger].copy())
+            wrist.append(sim.wrist_q()[0].copy())
+            carried.append(infos[0]["r/carried"])
+        return ctrl_end, wrist_end, np.array(fingers), np.array(wrist), sim.qpos[0].copy(), carried
+
+    ctrl_end, wrist_end, fingers, wrist, qpos, carried = run(True, wild)
+    np.testing.assert_array_equal(fingers, np.broadcast_to(ctrl_end, fingers.shape))
+    # x, y and yaw stay where the interaction left them (up to the velocity servo's give)
+    np.testing.assert_allclose(wrist[:, [0, 1, 3]], np.broadcast_to(wrist_end[[0, 1, 3]],
+                               (len(wrist), 3)), atol=5e-3)  # fmt: skip
+    assert carried[-1] > 0.9  # the closed grasp of the apple comes along
+    _, _, _, _, qpos_zero, _ = run(True, None)
+    np.testing.assert_array_equal(qpos, qpos_zero)  # the lift-phase actions are ignored
+    _, _, fingers_acting, _, qpos_acting, _ = run(False, wild)
+    assert not np.allclose(fingers_acting, fingers) and not np.allclose(qpos_acting, qpos)
+
+
 def test_zero_action_is_an_open_hand(specs):
     cfg = EnvConfig(p_close_fingers=0.0, p_shallow_grasp=0.0)
     env = GraspVecEnv(1, cfg, seed=2, objects=specs)

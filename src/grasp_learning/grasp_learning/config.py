@@ -32,10 +32,14 @@ EXTRA_REWARD_SCALES = {
 class EnvConfig:
     episode_seconds: float = 8.0  # the paper's 8 s of interaction
     # A training lift phase after the interaction (0 = none, the paper's episodes): the wrist
-    # rises as in the lift test (LIFT_SPEED up to LIFT_HEIGHT, then holds) while the policy keeps
-    # acting, so that a grasp that only presses the object onto the ground is seen to fail.
+    # rises as in the lift test (LIFT_SPEED up to LIFT_HEIGHT, then holds), so that a grasp that
+    # only presses the object onto the ground is seen to fail.
     # The trial runner always runs episode_seconds of interaction, then the lift test itself.
     lift_seconds: float = 0.0
+    # In the lift phase: False, the policy keeps acting (fingers and wrist); True, as in the
+    # lift test, the finger targets keep their last interaction values, the wrist only rises and
+    # the policy's actions are ignored, so the phase scores the grasp the interaction ended with.
+    lift_frozen: bool = False
     n_substeps: int = 20  # 500 Hz PD substeps per policy step: 25 Hz policy
     action: ActionScale = field(default_factory=ActionScale)
     action_cutoff_hz: float = 2.76  # low-pass of the actions (alpha 0.5 at 25 Hz)

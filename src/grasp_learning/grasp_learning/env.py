@@ -9,7 +9,9 @@ One step: filter the action -> PD targets -> 20 substeps of MuJoCo -> ray-cast b
 perception (Eq. 7 noise, colour segmentation, dense cloud, key points, d/V, 32 points) ->
 reward terms from those same products -> termination (self-collision, hand on the ground).
 With `lift_seconds` > 0 a training episode ends with a lift phase: the wrist rises as in the
-lift test while the policy keeps acting, and the `carried` term checks the object comes along.
+lift test, and the `carried` term checks the object comes along. The policy keeps acting there,
+or with `lift_frozen` its actions are ignored and the last interaction targets held, as in the
+lift test itself.
 """
 
 from __future__ import annotations
@@ -77,6 +79,8 @@ class GraspVecEnv:
         self.obs = np.zeros((n_envs, obs_layout.SIZE), np.float32)
         # wrist z and object centre-of-mass z when each env's lift phase began (nan: not begun)
         self.lift_ref = np.full((n_envs, 2), np.nan)
+        # each env's finger targets of its last interaction step (held in a frozen lift phase)
+        self.last_targets = np.zeros((n_envs, 4))
         # A fixed start may be requested for the next reset of an env (trial runner, tests).
         self._forced: dict[int, dict] = {}
 
@@ -184,6 +188,10 @@ class GraspVecEnv:
         lifting = self.steps >= self.cfg.max_steps  # the interaction is over: lift phase
         if lifting.any():
             self._lift_command(lifting)
+            if self.cfg.lift_frozen:  # the lift test's command: rise only, targets held
+                v[lifting] = 0.0
+                f[lifting] = self.last_targets[lifting]
+        self.last_targets[~lifting] = f[~lifting]
         sim.set_command(v, f)
         sim.step()
         self.steps += 1
