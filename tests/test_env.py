@@ -32,7 +32,7 @@ def test_observation_layout_and_spaces(specs):
     obs, rew, term, trunc, infos = env.step(np.zeros((3, 7)))
     assert set(k for k in infos[0] if k.startswith("r/")) == {
         "r/reach", "r/align", "r/enclose", "r/contact", "r/object_speed", "r/secured_contact",
-        "r/self_collision", "r/approach", "r/carried",
+        "r/self_collision", "r/approach", "r/carried", "r/outer_contact",
     }  # fmt: skip
 
 
@@ -157,6 +157,23 @@ def test_frozen_lift_phase_holds_the_last_targets_like_the_lift_test(specs):
     assert not np.allclose(fingers_acting, fingers) and not np.allclose(qpos_acting, qpos)
 
 
+def test_outer_contact_term_follows_the_back_surface_contacts(specs):
+    """Reopening naively from the close-fingers start hits the object with the finger backs:
+    the term is -1 on exactly the steps with an outer-surface contact."""
+    cfg = EnvConfig(reward_scales={"outer_contact": 1.0})
+    env = GraspVecEnv(1, cfg, seed=1, objects=specs)
+    env.force_start(0, obj=0, kind="close_fingers")
+    env.reset()
+    seen = []
+    for _ in range(25):
+        _, _, term, _, infos = env.step(np.zeros((1, 7)))
+        assert not term.any()
+        outer = bool(env.last_contacts.outer[0])
+        assert infos[0]["r/outer_contact"] == (-1.0 if outer else 0.0)
+        seen.append(outer)
+    assert any(seen)
+
+
 def test_zero_action_is_an_open_hand(specs):
     cfg = EnvConfig(p_close_fingers=0.0, p_shallow_grasp=0.0)
     env = GraspVecEnv(1, cfg, seed=2, objects=specs)
@@ -181,6 +198,37 @@ def test_key_initial_states(specs):
     q = env.sim.finger_q()[1]
     assert q[1] > np.radians(100) and not c.geom_counts[1].any()
     assert env.starts[0].kind == "shallow_grasp" and env.starts[1].kind == "close_fingers"
+
+
+def test_key_starts_hand_over_the_held_pose_to_the_policy(specs):
+    """The action filter starts at the pose the key start holds: a policy that repeats that
+    command keeps the fingers curled (it is the policy, not the filter's reset, that reopens
+    them), while the zero action opens them."""
+    from grasp_msgs_py import actions
+    from grasp_sim_node import key_states
+
+    def first_steps(kind: str, hold: bool, n: int = 8) -> tuple[np.ndarray, np.ndarray]:
+        env = GraspVecEnv(1, objects=specs, seed=3)
+        env.force_start(0, obj=1, kind=kind)
+        env.reset()
+        q0 = env.sim.finger_q()[0].copy()
+        a = env.filter.lowpass.state.copy() if hold else np.zeros((1, 7))
+        for _ in range(n):
+            env.step(a)
+        return q0, env.sim.finger_q()[0]
+
+    i = [1, 4, 6]  # the three proximal joints
+    for kind in ("close_fingers", "shallow_grasp"):
+        q0, q = first_steps(kind, hold=True)
+        assert np.abs(q[i] - q0[i]).max() < np.radians(5), kind
+    q0, q = first_steps("close_fingers", hold=False)
+    assert (q[i] < q0[i] - np.radians(30)).all()
+    # the filter's start is the held targets, normalised
+    rng = np.random.default_rng(0)
+    ks = key_states.close_fingers(rng, specs[1])
+    held = actions.to_normalised(np.zeros(3), key_states.hold_targets(ks))
+    _, f = actions.to_physical(held)
+    np.testing.assert_allclose(f, key_states.hold_targets(ks))
 
 
 def test_parallel_workers_give_the_same_episodes():

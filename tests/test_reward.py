@@ -120,6 +120,12 @@ def test_carried_pays_for_an_object_that_rises_with_the_hand():
     assert up[0] == 1.0
 
 
+def test_outer_contact_is_minus_one_while_a_back_surface_touches():
+    assert reward.reward_terms(inputs(3))["outer_contact"].tolist() == [0.0, 0.0, 0.0]
+    t = reward.reward_terms(inputs(3, outer_contact=np.array([True, False, True])))
+    assert t["outer_contact"].tolist() == [-1.0, 0.0, -1.0]
+
+
 def test_total_uses_the_paper_weights_and_terms_switch_off():
     x = inputs(d=np.zeros((1, K)), object_vel=np.array([[1.0, 0.0, 0.0]]))
     t = reward.reward_terms(x)
@@ -140,6 +146,7 @@ def test_default_config_is_the_paper_reward_with_extras_off():
     assert cfg.reward_scales["self_collision"] == 0.0
     assert cfg.reward_scales["approach"] == 0.0
     assert cfg.reward_scales["carried"] == 0.0 and cfg.lift_seconds == 0.0
+    assert cfg.reward_scales["outer_contact"] == 0.0 and not cfg.lift_frozen
     with pytest.raises(ValueError, match="unknown reward terms"):
         EnvConfig.from_dict({"reward_scales": {"r9": 1.0}})
     with pytest.raises(ValueError, match="unknown environment config keys"):

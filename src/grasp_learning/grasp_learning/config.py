@@ -25,6 +25,7 @@ EXTRA_REWARD_SCALES = {
     "self_collision": 0.0,  # -1 on the step that ends an episode by self-collision
     "approach": 0.0,  # exp(-mean_i d_i / 0.1 m): a reach signal that lasts from 30 cm away
     "carried": 0.0,  # in the training lift phase: exp(-lag / 1 cm) of the object behind the hand
+    "outer_contact": 0.0,  # -1 while the back of a finger or of the palm touches the object
 }
 
 

@@ -135,10 +135,10 @@ class GraspVecEnv:
             ks = a.get("key")
             if ks is not None:
                 key_states.reset_to(self.sim, int(e), start.obj, ks)
-                if ks.close_steps:  # the policy takes over from the closing command
-                    self.filter.lowpass.state[e] = actions.to_normalised(
-                        np.zeros(3), ks.close_targets, self.cfg.action
-                    )
+                # the policy takes over from the pose the hand holds, not from an open hand
+                self.filter.lowpass.state[e] = actions.to_normalised(
+                    np.zeros(3), key_states.hold_targets(ks), self.cfg.action
+                )
                 continue
             self.sim.reset(
                 [e], [start.obj], a["obj_xy"][None], obj_yaw=[a["obj_yaw"]],
@@ -211,6 +211,7 @@ class GraspVecEnv:
                 motor_qdot=sim.motor_qdot(), finger_contact=c.fingers,
                 object_vel=object_vel, secured_contacts=secured,
                 self_collision=c.self_collision, hand_rise=hand_rise, object_rise=object_rise,
+                outer_contact=c.outer,
             )
         )  # fmt: skip
         rew = reward.total_reward(terms, self.cfg.reward_scales)

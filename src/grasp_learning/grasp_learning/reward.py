@@ -35,6 +35,7 @@ TERMS = (
     "self_collision",
     "approach",
     "carried",
+    "outer_contact",
 )
 
 
@@ -54,6 +55,7 @@ class RewardInputs:
     self_collision: np.ndarray  # (E,) bool
     hand_rise: np.ndarray | None = None  # (E,) m the wrist rose in the lift phase (nan: none)
     object_rise: np.ndarray | None = None  # (E,) m the object's centre of mass rose meanwhile
+    outer_contact: np.ndarray | None = None  # (E,) bool, a finger's or the palm's back touches
 
 
 def carried(hand_rise: np.ndarray | None, object_rise: np.ndarray | None) -> np.ndarray:
@@ -118,6 +120,11 @@ def reward_terms(x: RewardInputs) -> dict[str, np.ndarray]:
         # extra: the lift phase's check that the grasp carries the object off the ground
         "carried": (
             np.zeros(len(seen)) if x.hand_rise is None else carried(x.hand_rise, x.object_rise)
+        ),
+        # extra: -1 while the back of a finger or of the palm touches the object (what the
+        # trial runner counts as a collision while reopening)
+        "outer_contact": (
+            np.zeros(len(seen)) if x.outer_contact is None else -x.outer_contact.astype(float)
         ),
     }
 

@@ -116,6 +116,18 @@ def shallow_grasp(rng: np.random.Generator, spec: ObjectSpec) -> KeyStart:
 KEY_STARTS = {"close_fingers": close_fingers, "shallow_grasp": shallow_grasp}
 
 
+def hold_targets(ks: KeyStart) -> np.ndarray:
+    """The finger targets (4,) = spread, three proximal angles (rad) the hand holds when the
+    policy takes over: the closing command of a shallow grasp, or the closed fingers of a
+    close-fingers start where they are. The action filter starts there (not at the open hand),
+    so the policy, not the filter's reset, decides when and how the fingers reopen."""
+    if ks.close_steps:
+        return np.asarray(ks.close_targets, float).copy()
+    i = hand.FINGER_JOINTS.index
+    return np.array([ks.finger_q[i("f1_spread")], *(ks.finger_q[i(f"{f}_prox")]
+                                                     for f in hand.FINGERS)])  # fmt: skip
+
+
 def reset_to(sim: GraspSim, env: int, obj: int, ks: KeyStart) -> None:
     """Reset one environment of `sim` into a key start, running its closing motion if any.
 

@@ -648,8 +648,7 @@ class SimNode(Node):
             ks = key_states.KEY_STARTS[req.initial_state](rng, spec)
             self.sim = sim
             key_states.reset_to(sim, 0, 0, ks)
-            if ks.close_steps:
-                filter_start = actions.to_normalised(np.zeros(3), ks.close_targets)
+            filter_start = actions.to_normalised(np.zeros(3), key_states.hold_targets(ks))
             start.update(
                 x=float(ks.obj_xy[0]),
                 y=float(ks.obj_xy[1]),
