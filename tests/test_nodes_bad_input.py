@@ -334,4 +334,8 @@ def test_sim_bad_commands_and_requests(stack) -> None:
     stats = stats_of(client, "sim_node")
     assert stats["dropped"].get("bad_command", 0) >= 5, stats
     assert stats["watchdog_holds"] >= 1, stats
+    # a close-fingers start tells the policy node to start its filter at the curled fingers
+    info = client.reset(object="cube", initial_state="close_fingers", seed=3)
+    start = np.asarray(info["filter_start"])
+    assert (start[:3] == 0).all() and (start[4:] >= 0.75).all(), start
     assert node.returncode is None

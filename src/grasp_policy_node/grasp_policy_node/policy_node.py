@@ -14,7 +14,7 @@ Parameters select the policy ("learned": grasp_policy_node.policy.load_policy(mo
 (exit 1) with the PolicyLoadError's message, unless fallback_scripted is true. Every action goes
 through the ActionFilter (as in training); at the first observation of a new episode (stamp >=
 the object info's reset stamp) the policy and filter restart, the filter at the episode's
-filter_start (the closing command of a key initial state). When no observation arrived for
+filter_start (the finger pose a key initial state holds). When no observation arrived for
 obs_timeout_s of ROS time (sim time under use_sim_time), the node holds still: it publishes,
 at hold_rate_hz, zero wrist velocities and the last finger targets, stamped with the current
 time (they answer no cloud). A clock jump (over 10 hold periods at once, e.g. the simulator's
