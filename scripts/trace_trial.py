@@ -1,7 +1,9 @@
 """Print the timeline of one trial: where the hand and the object are, what the policy does.
 
-The trial runner's start for (object, task, index) and its seed, run in the learning
-environment for the 8 s of interaction (no lift test), one line every `--every` policy steps:
+The trial runner's starts and seeds, batched as `grasp_eval --trials N --first-trial F` batches
+them (batched inference can differ from one-by-one in the last bits, and a grasp amplifies
+that), run in the learning environment for the 8 s of interaction (no lift test); one line
+every `--every` policy steps for the chosen trial:
 
     python scripts/trace_trial.py 013_apple close_fingers 0 --model models/ppo_grasp
 
@@ -32,36 +34,43 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("task", choices=[t for t in TASKS if t != "reactive"])
     ap.add_argument("index", type=int, help="trial index (the seed is fixed by it)")
     ap.add_argument("--model", default="models/ppo_grasp")
+    ap.add_argument("--trials", type=int, default=10, help="the batch, as grasp_eval --trials")
+    ap.add_argument("--first-trial", type=int, default=0, help="as grasp_eval --first-trial")
     ap.add_argument("--every", type=int, default=10, help="print every N policy steps")
     args = ap.parse_args(argv)
-    if args.every < 1:
-        ap.error("--every must be >= 1")
+    if args.every < 1 or args.trials < 1:
+        ap.error("--every and --trials must be >= 1")
+    indices = list(range(args.first_trial, args.first_trial + args.trials))
+    if args.index not in indices:
+        ap.error(f"index {args.index} is not in the batch {indices[0]}-{indices[-1]}")
+    e = indices.index(args.index)
     cfg = load_env_config(None, read_card(args.model))
     policy = LearnedPolicy(args.model)
     spec = resolve_objects([args.object])[0]
-    env = GraspVecEnv(1, cfg, objects=[spec])
-    env.rngs[0] = np.random.default_rng(trial_seed(spec.name, args.task, args.index))
+    env = GraspVecEnv(len(indices), cfg, objects=[spec])
     motion = args.task if args.task in ("slide", "carried") else "static"
-    env.force_start(0, obj=0, kind=KINDS.get(args.task, "normal"), motion=motion)
+    for row, i in enumerate(indices):
+        env.rngs[row] = np.random.default_rng(trial_seed(spec.name, args.task, i))
+        env.force_start(row, obj=0, kind=KINDS.get(args.task, "normal"), motion=motion)
     obs = env.reset()
-    policy.reset(np.arange(1))
+    policy.reset(np.arange(len(indices)))
     sim = env.sim
     valid = obs_layout.SLICES["valid"]
     for k in range(cfg.max_steps):
         a = policy(obs)
         obs, _, term, _, _, c = env.advance(a)
-        if k % args.every and not term[0]:
+        if k % args.every and not term[e]:
             continue
         rot, pos = sim.palm_pose()
-        rel = rot[0].T @ (sim.object_com()[0] - pos[0])
-        parts = zip(hand.GRASP_PARTS, c.inner_parts[0], strict=True)
+        rel = rot[e].T @ (sim.object_com()[e] - pos[e])
+        parts = zip(hand.GRASP_PARTS, c.inner_parts[e], strict=True)
         inner = ",".join(p for p, t in parts if t) or "-"
-        print(f"t={(k + 1) * cfg.control_dt:4.2f} wrist={np.round(sim.wrist_q()[0], 3)} "
-              f"obj_palm={np.round(rel, 3)} v={np.linalg.norm(sim.object_vel()[0, :3]):.2f} "
-              f"prox={np.round(sim.finger_q()[0, [1, 4, 6]], 2)} a={np.round(a[0], 2)} "
-              f"valid={obs[0, valid][0]:.0f} outer={int(c.outer[0])} inner={inner}")  # fmt: skip
-        if term[0]:
-            print("ended early:", "self-collision" if c.self_collision[0] else "hand on the ground")
+        print(f"t={(k + 1) * cfg.control_dt:4.2f} wrist={np.round(sim.wrist_q()[e], 3)} "
+              f"obj_palm={np.round(rel, 3)} v={np.linalg.norm(sim.object_vel()[e, :3]):.2f} "
+              f"prox={np.round(sim.finger_q()[e, [1, 4, 6]], 2)} a={np.round(a[e], 2)} "
+              f"valid={obs[e, valid][0]:.0f} outer={int(c.outer[e])} inner={inner}")  # fmt: skip
+        if term[e]:
+            print("ended early:", "self-collision" if c.self_collision[e] else "hand on the ground")
             break
     return 0
 
