@@ -2,8 +2,10 @@
 
 A trial = reset (object, start, seed, task) + up to 8 s of policy control + the lift or shake
 test. Seeds are a fixed function of (object, task, trial index). Trials of one object run
-batched (one simulation each, independent random streams), so results do not depend on how
-many run together.
+batched (one simulation each, independent random streams), so the simulations do not depend on
+how many run together; a learned policy's batched inference can differ in the last float32
+bits with the batch size (up to 7e-7 in its actions), which a grasp can amplify, so a trial is
+repeated exactly in the same batch (`grasp_eval --trials N --first-trial F`).
 
 Definitions:
 - secured grasp: inner-surface contacts with the object on >= 2 of {f1, f2, f3, palm}, one of
