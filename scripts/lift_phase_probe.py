@@ -18,7 +18,7 @@ import numpy as np
 from grasp_learning.config import EnvConfig
 from grasp_learning.env import GraspVecEnv
 from grasp_learning.evaluate import load_env_config, resolve_objects
-from grasp_learning.trial import trial_seed
+from grasp_learning.trial import prepare_trials
 from grasp_policy_node.policy import LearnedPolicy, read_card
 
 CARRIED_LAG = 0.02  # m
@@ -27,9 +27,7 @@ CARRIED_LAG = 0.02  # m
 def lags(policy: LearnedPolicy, spec, cfg: EnvConfig, trials: int) -> np.ndarray:
     """Lag of the object behind the hand (m) at the end of the lift phase, one per trial."""
     env = GraspVecEnv(trials, cfg, objects=[spec])
-    for e in range(trials):
-        env.rngs[e] = np.random.default_rng(trial_seed(spec.name, "static", e))
-        env.force_start(e, obj=0, kind="normal", motion="static")
+    prepare_trials(env, spec.name, "static", list(range(trials)))
     obs = env.reset()
     policy.reset(np.arange(trials))
     for _ in range(cfg.max_steps + cfg.lift_steps - 1):  # the last step would auto-reset

@@ -21,11 +21,9 @@ import numpy as np
 
 from grasp_learning.env import GraspVecEnv
 from grasp_learning.evaluate import load_env_config, resolve_objects
-from grasp_learning.trial import TASKS, trial_seed
+from grasp_learning.trial import TASKS, prepare_trials
 from grasp_msgs_py import hand, obs_layout
 from grasp_policy_node.policy import LearnedPolicy, read_card
-
-KINDS = {"close_fingers": "close_fingers", "shallow_grasp": "shallow_grasp"}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -48,10 +46,7 @@ def main(argv: list[str] | None = None) -> int:
     policy = LearnedPolicy(args.model)
     spec = resolve_objects([args.object])[0]
     env = GraspVecEnv(len(indices), cfg, objects=[spec])
-    motion = args.task if args.task in ("slide", "carried") else "static"
-    for row, i in enumerate(indices):
-        env.rngs[row] = np.random.default_rng(trial_seed(spec.name, args.task, i))
-        env.force_start(row, obj=0, kind=KINDS.get(args.task, "normal"), motion=motion)
+    prepare_trials(env, spec.name, args.task, indices)
     obs = env.reset()
     policy.reset(np.arange(len(indices)))
     sim = env.sim

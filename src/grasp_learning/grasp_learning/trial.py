@@ -118,6 +118,18 @@ def _hand_object_distance(env: GraspVecEnv) -> np.ndarray:
     return out
 
 
+def prepare_trials(env: GraspVecEnv, obj_name: str, task: str, indices: list[int]) -> list[int]:
+    """Give row r of `env` (one object, obj 0) the start and random stream of trial indices[r]
+    of `task`, for its next reset; returns the seeds."""
+    kind = task if task in ("close_fingers", "shallow_grasp") else "normal"
+    motion = task if task in ("slide", "carried") else "static"
+    seeds = [trial_seed(obj_name, task, i) for i in indices]
+    for e, s in enumerate(seeds):
+        env.rngs[e] = np.random.default_rng(s)
+        env.force_start(e, obj=0, kind=kind, motion=motion)
+    return seeds
+
+
 def run_trials(
     policy: Policy,
     spec: ObjectSpec,
@@ -137,12 +149,7 @@ def run_trials(
     cfg = EnvConfig.from_dict({**(config or default_config()).to_dict(),
                                "noise_sigma": NOISE_SIGMA if noise else 0.0})  # fmt: skip
     env = GraspVecEnv(n, cfg, objects=[spec])
-    seeds = [trial_seed(spec.name, task, i) for i in indices]
-    for e, s in enumerate(seeds):
-        env.rngs[e] = np.random.default_rng(s)
-        kind = task if task in ("close_fingers", "shallow_grasp") else "normal"
-        motion = task if task in ("slide", "carried") else "static"
-        env.force_start(e, obj=0, kind=kind, motion=motion)
+    seeds = prepare_trials(env, spec.name, task, indices)
     obs = env.reset()
     policy.reset(np.arange(n))
     dt = env.sim.control_dt
