@@ -466,3 +466,19 @@ def test_cloud_over_dds(ros_context: Context) -> None:
     xyz2, rgb2 = cv.msg_to_cloud(got)
     np.testing.assert_array_equal(xyz2, xyz)
     np.testing.assert_array_equal(rgb2, rgb)
+
+
+def test_action_finger_ranges() -> None:
+    """a = 1 closes fingers 1 and 2 to the joint limit and finger 3 to its own range's end; a <= 0
+    is the open hand; to_normalised inverts to_physical inside the ranges."""
+    scale = actions.ActionScale()
+    a = np.array([[0.5, -0.5, 1.0, 1.0, 1.0, 1.0, 1.0], [0.0, 0.0, 0.0, -1.0, -0.3, 0.0, -1.0]])
+    v, f = actions.to_physical(a)
+    np.testing.assert_allclose(v[0], [0.5 * scale.v, -0.5 * scale.v, scale.w])
+    np.testing.assert_allclose(f[0], [scale.spread_max, hand.PROX_RANGE[1], hand.PROX_RANGE[1],
+                                      scale.f3_max])  # fmt: skip
+    assert scale.f3_max < hand.PROX_RANGE[1]
+    np.testing.assert_array_equal(f[1], 0.0)
+    np.testing.assert_allclose(actions.to_normalised(v[0], f[0]), a[0])
+    wide = actions.ActionScale(f3_max=hand.PROX_RANGE[1])  # the range runs before it had
+    assert actions.to_physical(a, wide)[1][0, 3] == hand.PROX_RANGE[1]

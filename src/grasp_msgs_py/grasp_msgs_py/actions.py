@@ -27,14 +27,24 @@ class ActionScale:
     # down by A1 sin(spread): beyond ~0.4 rad it touches the ground (an early termination), so
     # the action covers 0-0.3 rad of the joint's 0-pi range.
     spread_max: float = 0.3
-    prox_max: float = hand.PROX_RANGE[1]  # rad at a = 1
+    prox_max: float = hand.PROX_RANGE[1]  # rad at a = 1 (fingers 1 and 2)
+    # rad at a = 1 (finger 3). Finger 3 sits at the palm's height, above a small round object's
+    # equator: closed beyond ~1.4 rad it presses the object down out of the grip during the lift
+    # (scripts/round_grip_probe.py: 5/5 lifts at 0-1.4 rad, 0-4/5 at 2.0-2.44 rad), while at
+    # 1.4 rad it stands nearly upright, a wall that fingers 1 and 2 press any object against.
+    # Runs before this field existed had the joint range (2.44 rad); their configs say so.
+    f3_max: float = 1.4
+
+
+def _finger_max(scale: ActionScale) -> np.ndarray:
+    return np.array([scale.spread_max, scale.prox_max, scale.prox_max, scale.f3_max])
 
 
 def to_physical(a: np.ndarray, scale: ActionScale = ActionScale()) -> tuple[np.ndarray, np.ndarray]:
     """(..., 7) normalised actions -> wrist velocities (..., 3) and finger targets (..., 4)."""
     a = np.clip(np.asarray(a, dtype=float), -1.0, 1.0)
     v = a[..., :3] * np.array([scale.v, scale.v, scale.w])
-    f = np.clip(a[..., 3:], 0.0, 1.0) * np.array([scale.spread_max] + [scale.prox_max] * 3)
+    f = np.clip(a[..., 3:], 0.0, 1.0) * _finger_max(scale)
     return v, f
 
 
@@ -43,5 +53,5 @@ def to_normalised(
 ) -> np.ndarray:
     """Inverse of `to_physical` (exact for commands inside the ranges)."""
     v = np.asarray(v_palm, float) / np.array([scale.v, scale.v, scale.w])
-    f = np.asarray(finger_targets, float) / np.array([scale.spread_max] + [scale.prox_max] * 3)
+    f = np.asarray(finger_targets, float) / _finger_max(scale)
     return np.clip(np.concatenate([v, f], axis=-1), -1.0, 1.0)
