@@ -10,7 +10,8 @@ import pytest
 
 from grasp_learning.train import TrainConfig, main, train
 from grasp_msgs_py import obs_layout
-from grasp_policy_node.policy import LearnedPolicy, PolicyLoadError
+from grasp_msgs_py.actions import ActionScale
+from grasp_policy_node.policy import LearnedPolicy, PolicyLoadError, action_mismatches
 
 ROOT = Path(__file__).resolve().parents[1]
 SMOKE = ROOT / "configs" / "smoke.json"
@@ -158,6 +159,17 @@ def test_committed_policy_matches_the_current_layout():
         assert 0.0 <= ev["overall"][0]["success_rate"] <= 1.0
     policy = LearnedPolicy(SHIPPED)
     assert policy(np.zeros((1, obs_layout.SIZE))).shape == (1, 7)
+    # the stack's simulator applies the action mapping the policy was trained with
+    assert action_mismatches(card) == []
+
+
+def test_action_mismatches_name_the_field():
+    """A card trained with finger 3's old range (the joint limit) differs from the contract's."""
+    old = {"config": {"env": {"action": {"v": 0.35, "f3_max": 2.443460952792061}}}}
+    (diff,) = action_mismatches(old)
+    assert diff.startswith("f3_max: trained 2.44") and "here 1.4" in diff
+    assert action_mismatches({}) == [] and action_mismatches({"config": {"env": {}}}) == []
+    assert action_mismatches(old, ActionScale(f3_max=2.443460952792061)) == []
 
 
 def test_resumed_progress_csv_gains_new_columns(tmp_path):

@@ -10,6 +10,7 @@ file on any mismatch or corruption.
 from __future__ import annotations
 
 import json
+from dataclasses import asdict
 from pathlib import Path
 
 import numpy as np
@@ -104,6 +105,19 @@ class LearnedPolicy:
         obs = np.asarray(obs, dtype=np.float64).reshape(-1, obs_layout.SIZE)
         x = torch.as_tensor(self.normalize(obs), dtype=torch.float32)
         return np.clip(self.actor(x).numpy().astype(np.float64), -1.0, 1.0)
+
+
+def action_mismatches(card: dict, scale: actions.ActionScale | None = None) -> list[str]:
+    """How the action mapping a card's policy was trained with differs from `scale` (default:
+    the contract's ActionScale, the one the simulator node applies): 'field: trained X, here Y'.
+
+    Empty for a card that records no action scale (nothing to compare)."""
+    trained = (((card or {}).get("config") or {}).get("env") or {}).get("action")
+    if not isinstance(trained, dict):
+        return []
+    here = asdict(scale or actions.ActionScale())
+    return [f"{k}: trained {float(v):g}, here {here[k]:g}" for k, v in trained.items()
+            if k in here and abs(float(v) - here[k]) > 1e-9]  # fmt: skip
 
 
 def load_policy(model_dir: str | Path = "models/ppo_grasp") -> LearnedPolicy:

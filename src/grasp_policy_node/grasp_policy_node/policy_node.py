@@ -66,11 +66,14 @@ def make_policy(kind: str, model_dir: str, fallback_scripted: bool, logger,
     if kind not in POLICIES:
         raise PolicyStartError(f"parameter policy={kind!r}: expected one of {', '.join(POLICIES)}")
     if kind == "learned":
-        from grasp_policy_node.policy import PolicyLoadError, load_policy
+        from grasp_policy_node.policy import PolicyLoadError, action_mismatches, load_policy
 
         try:
             pol = load_policy(model_dir)
             card = getattr(pol, "card", {})
+            for diff in action_mismatches(card):
+                logger.warning(f"{model_dir}: the policy was trained with another action mapping "
+                               f"than the simulator node applies ({diff})")  # fmt: skip
             desc = f"learned policy from {Path(model_dir).resolve()}"
             if card.get("total_steps") is not None:
                 desc += f" ({card['total_steps']} steps)"

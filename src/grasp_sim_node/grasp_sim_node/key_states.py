@@ -120,7 +120,8 @@ def hold_targets(ks: KeyStart) -> np.ndarray:
     """The finger targets (4,) = spread, three proximal angles (rad) the hand holds when the
     policy takes over: the closing command of a shallow grasp, or the closed fingers of a
     close-fingers start where they are. The action filter starts there (not at the open hand),
-    so the policy, not the filter's reset, decides when and how the fingers reopen."""
+    so the policy, not the filter's reset, decides when and how the fingers reopen. Normalised
+    into the action range, a finger 3 closed beyond `ActionScale.f3_max` goes back to it."""
     if ks.close_steps:
         return np.asarray(ks.close_targets, float).copy()
     i = hand.FINGER_JOINTS.index
