@@ -2,9 +2,10 @@
 
 a = (vx, vy, wyaw, spread, f1, f2, f3). Wrist velocities are in the palm frame (x along the
 palm normal, y towards finger 3), scaled by `ActionScale`. Finger entries map [0, 1] onto the
-joint range and anything <= 0 onto an open hand, so the zero action is an open hand with zero
-spread (mid-range targets would make fingers 1 and 2 collide) and targets never leave the
-joint limits (r4 would otherwise pay for pressing against them).
+joint range (finger 3's onto its first 1.4 rad, `ActionScale.f3_max`) and anything <= 0 onto an
+open hand, so the zero action is an open hand with zero spread (mid-range targets would make
+fingers 1 and 2 collide) and targets never leave the joint limits (r4 would otherwise pay for
+pressing against them).
 """
 
 from __future__ import annotations
@@ -30,7 +31,8 @@ class ActionScale:
     prox_max: float = hand.PROX_RANGE[1]  # rad at a = 1 (fingers 1 and 2)
     # rad at a = 1 (finger 3). Finger 3 sits at the palm's height, above a small round object's
     # equator: closed beyond ~1.4 rad it presses the object down out of the grip during the lift
-    # (scripts/round_grip_probe.py: 5/5 lifts at 0-1.4 rad, 0-4/5 at 2.0-2.44 rad), while at
+    # (scripts/round_grip_probe.py on four small round objects: 5/5 lifts each at 0-1.4 rad, the
+    # tennis ball 4/5 at 1.6 and 3/5 at 1.7 rad, 0-4/5 at 2.0 and 0/5 at 2.44 rad), while at
     # 1.4 rad it stands nearly upright, a wall that fingers 1 and 2 press any object against.
     # Runs before this field existed had the joint range (2.44 rad); their configs say so.
     f3_max: float = 1.4
