@@ -26,14 +26,14 @@ REPO = Path(__file__).resolve().parents[1]
 PARAMS = REPO / "config" / "stack.yaml"
 START = {"x": 0.3, "y": 0.05, "yaw": 0.2}
 STEPS = 55  # 2.2 s: approach, first contacts, closing
-REACH_STEPS = 30
+REACH_STEPS = 33
 
 
 def action(k: int) -> np.ndarray:
     """Reach towards the object for REACH_STEPS, then stop and close all fingers."""
     if k < REACH_STEPS:
         return np.array([[0.6, 0.15, 0.0, 0.0, 0.0, 0.0, 0.0]])
-    return np.array([[0.0, 0.0, 0.0, 0.0, 0.9, 0.9, 0.9]])
+    return np.array([[0.0, 0.0, 0.0, 0.0, 0.9, 0.9, 1.0]])
 S = obs_layout.SLICES
 
 
