@@ -170,6 +170,8 @@ def test_action_mismatches_name_the_field():
     assert diff.startswith("f3_max: trained 2.44") and "here 1.4" in diff
     assert action_mismatches({}) == [] and action_mismatches({"config": {"env": {}}}) == []
     assert action_mismatches(old, ActionScale(f3_max=2.443460952792061)) == []
+    (bad,) = action_mismatches({"config": {"env": {"action": {"v": "fast"}}}})
+    assert bad.startswith("v: the card says 'fast'")
 
 
 def test_resumed_progress_csv_gains_new_columns(tmp_path):

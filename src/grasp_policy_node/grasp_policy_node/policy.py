@@ -116,8 +116,16 @@ def action_mismatches(card: dict, scale: actions.ActionScale | None = None) -> l
     if not isinstance(trained, dict):
         return []
     here = asdict(scale or actions.ActionScale())
-    return [f"{k}: trained {float(v):g}, here {here[k]:g}" for k, v in trained.items()
-            if k in here and abs(float(v) - here[k]) > 1e-9]  # fmt: skip
+    out = []
+    for k, v in trained.items():
+        if k not in here:
+            continue
+        try:
+            if abs(float(v) - here[k]) > 1e-9:
+                out.append(f"{k}: trained {float(v):g}, here {here[k]:g}")
+        except (TypeError, ValueError):
+            out.append(f"{k}: the card says {v!r} (not a number), here {here[k]:g}")
+    return out
 
 
 def load_policy(model_dir: str | Path = "models/ppo_grasp") -> LearnedPolicy:
