@@ -126,6 +126,13 @@ def test_outer_contact_is_minus_one_while_a_back_surface_touches():
     assert t["outer_contact"].tolist() == [-1.0, 0.0, -1.0]
 
 
+def test_held_still_pays_a_secured_grip_by_how_still_the_object_is_in_the_hand():
+    assert reward.reward_terms(inputs(3))["held_still"].tolist() == [0.0, 0.0, 0.0]
+    x = inputs(3, secured_contacts=np.array([True, True, False]),
+               relative_speed=np.array([0.0, 0.01, 0.0]))  # fmt: skip
+    assert reward.reward_terms(x)["held_still"] == pytest.approx([1.0, np.exp(-1.0), 0.0])
+
+
 def test_total_uses_the_paper_weights_and_terms_switch_off():
     x = inputs(d=np.zeros((1, K)), object_vel=np.array([[1.0, 0.0, 0.0]]))
     t = reward.reward_terms(x)
@@ -143,6 +150,7 @@ def test_default_config_is_the_paper_reward_with_extras_off():
     for k, w in PAPER_REWARD_SCALES.items():
         assert cfg.reward_scales[k] == w
     assert cfg.reward_scales["secured_contact"] == 0.0
+    assert cfg.reward_scales["held_still"] == 0.0
     assert cfg.reward_scales["self_collision"] == 0.0
     assert cfg.reward_scales["approach"] == 0.0
     assert cfg.reward_scales["carried"] == 0.0 and cfg.lift_seconds == 0.0

@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from grasp_learning.train import TrainConfig, main, train
+from grasp_learning.train import TrainConfig, main, replaces_best, train
 from grasp_msgs_py import obs_layout
 from grasp_msgs_py.actions import ActionScale
 from grasp_policy_node.policy import LearnedPolicy, PolicyLoadError, action_mismatches
@@ -67,9 +67,13 @@ def test_resume_on_another_task_restarts_selection_and_evaluates_the_base_object
     save_checkpoint(run / "checkpoint.pt", out["model"], out["venv"], out["state"])
     cfg.env.objects = ("cube", "cube@1.3x0.7x1.5")
     cfg.total_timesteps = 192
+    cfg.eval_key_trials = 1  # and close-fingers recovery joins the evaluation
     out2 = train(cfg, run, resume=True)
     ev = out2["state"]["evals"][-1]
     assert ev["steps"] > 128 and list(ev["per_object"]) == ["cube"]
+    assert ev["close_fingers_recovered"] in (0.0, 1.0)
+    row = (run / "eval_close_fingers.csv").read_text().splitlines()[-1].split(",")
+    assert int(row[0]) == ev["steps"] and float(row[2]) == ev["close_fingers_recovered"]
     assert out2["state"]["best_lift"] == ev["lift_success"]  # selection started afresh
     assert json.loads((run / "best" / "policy.json").read_text())["training_eval"] == ev
 
@@ -184,3 +188,21 @@ def test_resumed_progress_csv_gains_new_columns(tmp_path):
     assert path.read_text().splitlines() == ["steps,r/reach,r/carried", "100,0.5,", "200,0.6,"]
     with pytest.raises(SystemExit, match="r/reach"):
         _extend_columns(path, ["steps", "r/carried"])
+
+
+def test_selection_breaks_lift_ties_by_close_fingers_recovery():
+    def ev(lift, rec=None):
+        return {"lift_success": lift} | ({} if rec is None else {"close_fingers_recovered": rec})
+
+    # the default (tolerance 0, no key trials): the highest lift, the latest of equal ones
+    assert replaces_best(ev(0.9), None, 0.9, 0.0)
+    assert replaces_best(ev(0.9), ev(0.9), 0.9, 0.0)
+    assert not replaces_best(ev(0.85), ev(0.9), 0.9, 0.0)
+    # within the tolerance of the best lift so far, the higher recovery wins
+    assert not replaces_best(ev(0.975, 0.4), ev(0.95, 0.6), 0.975, 0.025)
+    assert replaces_best(ev(0.95, 0.6), ev(0.975, 0.4), 0.975, 0.025)
+    assert replaces_best(ev(0.975, 0.4), ev(0.975, 0.4), 0.975, 0.025)  # equal: the later
+    # a best that fell out of the tolerance band is replaced whatever its recovery
+    assert replaces_best(ev(1.0, 0.1), ev(0.95, 0.9), 1.0, 0.025)
+    # and no tie is judged against a lift below the best so far minus the tolerance
+    assert not replaces_best(ev(0.925, 0.9), ev(0.975, 0.1), 0.975, 0.025)

@@ -30,7 +30,7 @@ from grasp_perception_node.segmentation import rgb8
 from grasp_policy_node.action_filter import ActionFilter
 from grasp_sim_node import key_states, lift
 from grasp_sim_node import objects as objmod
-from grasp_sim_node.grasp_state import secured_contacts
+from grasp_sim_node.grasp_state import relative_speed, secured_contacts
 from grasp_sim_node.object_spec import ObjectSpec
 from grasp_sim_node.placement import sample_placement
 from grasp_sim_node.sim import GraspSim, SimConfig
@@ -211,7 +211,7 @@ class GraspVecEnv:
                 motor_qdot=sim.motor_qdot(), finger_contact=c.fingers,
                 object_vel=object_vel, secured_contacts=secured,
                 self_collision=c.self_collision, hand_rise=hand_rise, object_rise=object_rise,
-                outer_contact=c.outer,
+                outer_contact=c.outer, relative_speed=relative_speed(sim),
             )
         )  # fmt: skip
         rew = reward.total_reward(terms, self.cfg.reward_scales)

@@ -20,6 +20,7 @@ import numpy as np
 from scipy.spatial import ConvexHull, QhullError
 
 from grasp_msgs_py import hand
+from grasp_sim_node.grasp_state import SECURE_SPEED
 
 APPROACH_LENGTH = 0.1  # m, length scale of the extra approach term
 CARRY_MIN_RISE = 0.01  # m the hand must have risen before the carried term pays
@@ -32,6 +33,7 @@ TERMS = (
     "contact",
     "object_speed",
     "secured_contact",
+    "held_still",
     "self_collision",
     "approach",
     "carried",
@@ -56,6 +58,7 @@ class RewardInputs:
     hand_rise: np.ndarray | None = None  # (E,) m the wrist rose in the lift phase (nan: none)
     object_rise: np.ndarray | None = None  # (E,) m the object's centre of mass rose meanwhile
     outer_contact: np.ndarray | None = None  # (E,) bool, a finger's or the palm's back touches
+    relative_speed: np.ndarray | None = None  # (E,) m/s, the object's speed relative to the hand
 
 
 def carried(hand_rise: np.ndarray | None, object_rise: np.ndarray | None) -> np.ndarray:
@@ -114,6 +117,12 @@ def reward_terms(x: RewardInputs) -> dict[str, np.ndarray]:
         "contact": contact,
         "object_speed": speed,
         "secured_contact": x.secured_contacts.astype(float),
+        # extra: the trial runner's secured grasp, smoothed: the secured contacts, weighted by
+        # exp(-speed relative to the hand / SECURE_SPEED), so a grip that slips pays less
+        "held_still": (
+            np.zeros(len(seen)) if x.relative_speed is None
+            else x.secured_contacts * np.exp(-x.relative_speed / SECURE_SPEED)
+        ),  # fmt: skip
         "self_collision": -x.self_collision.astype(float),
         # extra: a reach signal that does not fade with distance as r1's exp(-sum of 16 d) does
         "approach": np.where(seen, np.exp(-x.d.mean(1) / APPROACH_LENGTH), 0.0),

@@ -12,8 +12,9 @@ project's own vector environment (all envs in one process, physics and rays on b
 
 Logs: runs/<name>/progress.csv and TensorBoard (every reward term separately, Fig. 8), the
 periodic evaluation (lift success on the training objects only, never the unseen set) in
-eval.csv, a checkpoint every few minutes (checkpoint.pt, loaded with weights_only=True) and the
-best policy so far (by training-object lift success) in best/. Ctrl-C saves and exits cleanly.
+eval.csv (with `eval_key_trials`, close-fingers recovery in eval_close_fingers.csv), a checkpoint
+every few minutes (checkpoint.pt, loaded with weights_only=True) and the best policy so far (by
+training-object lift success; `replaces_best`) in best/. Ctrl-C saves and exits cleanly.
 """
 
 from __future__ import annotations
@@ -82,6 +83,12 @@ class TrainConfig:
     """env steps between evaluations through the trial runner"""
     eval_trials: int = 5
     """static trials per training object at each evaluation"""
+    eval_key_trials: int = 0
+    """close-fingers trials per training object at each evaluation (0: none), at indices
+    from EVAL_KEY_FIRST_TRIAL (not the gate's 0-4); their recovered fraction breaks ties"""
+    select_tolerance: float = 0.0
+    """evaluations whose lift is within this of the best lift so far count as tied; among
+    tied ones the highest close-fingers recovery (then the latest) is best/"""
     torch_threads: int = 2
     """threads of the PPO update"""
     env: EnvConfig = field(default_factory=default_config)
@@ -209,8 +216,12 @@ def _extend_columns(path: Path, columns: list[str]) -> None:
 
 
 # ----------------------------------------------------------------------------- evaluation
+EVAL_KEY_FIRST_TRIAL = 100  # selection's close-fingers trials: indices apart from the gate's
+
+
 def evaluate(model, venv, cfg: TrainConfig, out_dir: Path, card: dict) -> dict:
-    """Lift success of the current policy on the training objects (static, noise-free).
+    """Lift success of the current policy on the training objects (static, noise-free), and
+    with `eval_key_trials` the fraction of close-fingers starts it recovers from.
 
     Scaled variants (`name@s`, size augmentation) train but are not evaluated: selection
     uses the training objects themselves.
@@ -227,7 +238,28 @@ def evaluate(model, venv, cfg: TrainConfig, out_dir: Path, card: dict) -> dict:
         res = trial.run_trials(policy, objmod.load_object(name), "static",
                                range(cfg.eval_trials), config=cfg.env)  # fmt: skip
         per_obj[name] = float(np.mean([r.success for r in res]))
-    return {"lift_success": float(np.mean(list(per_obj.values()))), "per_object": per_obj}
+    out = {"lift_success": float(np.mean(list(per_obj.values()))), "per_object": per_obj}
+    if cfg.eval_key_trials > 0:
+        key = []
+        for name in per_obj:
+            key += trial.run_trials(policy, objmod.load_object(name), "close_fingers",
+                                    range(EVAL_KEY_FIRST_TRIAL,
+                                          EVAL_KEY_FIRST_TRIAL + cfg.eval_key_trials),
+                                    config=cfg.env)  # fmt: skip
+        out["close_fingers_recovered"] = trial.summarize(key)["recovered_fraction"]
+    return out
+
+
+def replaces_best(ev: dict, best: dict | None, max_lift: float, tolerance: float) -> bool:
+    """Whether evaluation `ev` becomes best/: the best lift so far is `max_lift` (ev's
+    included); an evaluation within `tolerance` of it is tied, and among tied ones the higher
+    close-fingers recovery, then the later one, wins. With tolerance 0 and no key trials: the
+    highest lift, the latest of equal ones (up to float rounding of the mean)."""
+    tied = ev["lift_success"] >= max_lift - tolerance - 1e-9
+    if best is None or best["lift_success"] < max_lift - tolerance - 1e-9:
+        return tied
+    rec = ev.get("close_fingers_recovered") or 0.0
+    return tied and rec >= (best.get("close_fingers_recovered") or 0.0) - 1e-9
 
 
 # ----------------------------------------------------------------------------- the loop
@@ -260,6 +292,7 @@ def train(cfg: TrainConfig, run_dir: Path, resume: bool = False,
             print(f"the environment config changed since the checkpoint; best lift so far "
                   f"({state['best_lift']:.2f}) is not carried over")
             state["best_lift"] = -1.0
+            state["best_eval"] = None
     if init_actor is not None:
         if not resume:
             raise SystemExit("--init-actor needs --resume (the checkpoint gives the critic)")
@@ -354,11 +387,17 @@ def train(cfg: TrainConfig, run_dir: Path, resume: bool = False,
                 with open(run_dir / "eval.csv", "a") as f:
                     f.write(f"{n},{state['wall_s']:.1f},{ev['lift_success']:.3f},"
                             f"{json.dumps(ev['per_object'])}\n")  # fmt: skip
+                rec = ev.get("close_fingers_recovered")
+                if rec is not None:
+                    writer.add_scalar("eval/close_fingers_recovered", rec, n)
+                    with open(run_dir / "eval_close_fingers.csv", "a") as f:
+                        f.write(f"{n},{state['wall_s']:.1f},{rec:.3f}\n")
                 if ev["lift_success"] >= 0.9 and state["first_90_s"] is None:
                     state["first_90_s"], state["first_90_steps"] = state["wall_s"], n
-                # a tie (up to float rounding of the mean): the longer-trained one
-                if ev["lift_success"] >= state["best_lift"] - 1e-9:
-                    state["best_lift"] = ev["lift_success"]
+                state["best_lift"] = max(state["best_lift"], ev["lift_success"])
+                if replaces_best(ev, state.get("best_eval"), state["best_lift"],
+                                 cfg.select_tolerance):  # fmt: skip
+                    state["best_eval"] = ev
                     if (run_dir / "best").exists():
                         shutil.rmtree(run_dir / "best")
                     shutil.copytree(run_dir / "last", run_dir / "best")
@@ -366,7 +405,8 @@ def train(cfg: TrainConfig, run_dir: Path, resume: bool = False,
                     best = json.loads(card_path.read_text())
                     best["training_eval"] = ev
                     card_path.write_text(json.dumps(best, indent=2) + "\n")
-                tqdm.write(f"eval @ {n}: lift {ev['lift_success']:.2f} {ev['per_object']}")
+                tqdm.write(f"eval @ {n}: lift {ev['lift_success']:.2f} {ev['per_object']}"
+                           + ("" if rec is None else f"; close fingers recovered {rec:.2f}"))
             if time.time() - self.t_ckpt > 60 * cfg.checkpoint_minutes:
                 save_checkpoint(ckpt_path, self.model, self.training_env, state)
                 self.t_ckpt = time.time()
