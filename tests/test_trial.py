@@ -88,19 +88,51 @@ def test_key_state_trials_have_a_failure_at_start():
 
 
 def test_summary_counts_a_clean_reopen_only_for_a_recovery_without_outer_contact():
-    def res(success, recovery, outer):
+    def res(success, recovery, outer, reopen_outer=None):
         return trial.TrialResult(
             obj="cube", task="close_fingers", index=0, seed=0, noise=False, test="lift",
             success=success, reason="ok" if success else "dropped", time_held=10.0,
             clearance=0.1, secured_at=recovery, failure_at=0.0, recovery_time=recovery,
-            outer_contact=outer, ended_early=None, interaction_s=8.0,
+            outer_contact=outer, reopen_outer_contact=outer if reopen_outer is None
+            else reopen_outer, ended_early=None, interaction_s=8.0,
         )  # fmt: skip
 
     rows = [res(True, 1.5, False),  # recovered cleanly
             res(True, 2.0, True),  # recovered, touching with a finger's back on the way
             res(True, None, False),  # lifted, but never secured: not a recovery
-            res(False, None, False)]  # fmt: skip
+            res(False, None, False),
+            res(True, 1.0, True, False)]  # recovered; a finger's side touched in the re-grasp
     s = trial.summarize(rows)
-    assert s["success_rate"] == 0.75
-    assert s["recovered_fraction"] == 0.5 and s["recovery_time_mean"] == pytest.approx(1.75)
-    assert s["clean_reopen_success"] == 0.25 and s["outer_contact_fraction"] == 0.25
+    assert s["success_rate"] == 0.8
+    assert s["recovered_fraction"] == 0.6 and s["recovery_time_mean"] == pytest.approx(1.5)
+    assert s["clean_reopen_success"] == 0.4  # rows 0 and 4
+    assert s["recovered_without_any_outer_contact"] == 0.2  # row 0 only
+    assert s["reopen_outer_contact_fraction"] == 0.2 and s["outer_contact_fraction"] == 0.4
+
+
+def test_reopening_lasts_until_every_finger_is_open():
+    dt = 0.04
+    tr = trial.GraspTracker(2, dt, failure_at_start=True)
+    curled, half, open_ = [1.9, 1.9, 1.9], [0.2, 0.2, 1.0], [0.1, 0.2, 0.3]
+    steps = [  # (outer contact of env 0, env 1), proximal angles of env 0, env 1
+        ((False, True), curled, curled),  # env 1 hits the object while reopening
+        ((True, False), half, open_),  # env 0 too: finger 3 is not yet open
+        ((False, True), open_, open_),  # env 1 reopened the step before: not while reopening
+        ((True, False), open_, open_),  # env 0 is open now: a re-grasp contact
+    ]
+    for k, (outer, p0, p1) in enumerate(steps):
+        tr.update((k + 1) * dt, np.zeros(2, bool), np.array(outer), np.array([p0, p1]))
+    assert tr.reopen_outer.tolist() == [True, True] and tr.outer.tolist() == [True, True]
+    tr2 = trial.GraspTracker(1, dt, failure_at_start=True)
+    tr2.update(dt, np.zeros(1, bool), np.zeros(1, bool), np.array([open_]))  # opened at once
+    tr2.update(2 * dt, np.zeros(1, bool), np.ones(1, bool), np.array([open_]))
+    assert not tr2.reopen_outer[0] and tr2.outer[0]
+    # no failure event yet (the reactive task before its push): nothing is a reopening
+    tr3 = trial.GraspTracker(1, dt, needs_failure=True)
+    tr3.update(dt, np.zeros(1, bool), np.ones(1, bool), np.array([curled]))
+    assert not tr3.reopen_outer[0]
+    tr3.failure(0, dt)  # the push starts one
+    tr3.update(2 * dt, np.zeros(1, bool), np.ones(1, bool), np.array([curled]))
+    assert tr3.reopen_outer[0]
+
+

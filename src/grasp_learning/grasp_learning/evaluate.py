@@ -109,7 +109,7 @@ def table(rows: list[dict], tests: list[str]) -> str:
     keys = list(dict.fromkeys((r["task"], r["noise"]) for r in rows))
     head = f"{'task':14s} {'noise':5s} {'n':>4s}"
     head += "".join(f" {t + ' %':>7s}" for t in tests)
-    head += f" {'recovery s (recovered)':>23s} {'clean reopen':>12s}"
+    head += f" {'recovery s (recovered)':>23s} {'clean reopen':>12s} {'no outer at all':>15s}"
     lines = [head, "-" * len(head)]
     for task, noise in keys:
         first = by[(task, noise, tests[0])]
@@ -120,8 +120,11 @@ def table(rows: list[dict], tests: list[str]) -> str:
             frac = first.get("recovered_fraction")
             mean = first.get("recovery_time_mean")
             rec = f"{'-' if mean is None else f'{mean:.2f}'} ({_pct(frac)} %)"
-        clean = _pct(first["clean_reopen_success"]) + " %" if task in KEY_TASKS else "-"
-        line += f" {rec:>23s} {clean:>12s}"
+        clean = strict = "-"
+        if task in KEY_TASKS:
+            clean = _pct(first["clean_reopen_success"]) + " %"
+            strict = _pct(first.get("recovered_without_any_outer_contact")) + " %"
+        line += f" {rec:>23s} {clean:>12s} {strict:>15s}"
         lines.append(line)
     return "\n".join(lines)
 

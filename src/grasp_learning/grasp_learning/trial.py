@@ -13,8 +13,12 @@ Definitions:
   0.3 s; its time is the end of that 0.3 s window;
 - recovery time: from the failure event (the push of the reactive task, or the start of a
   key-initial-state trial) to the first secured grasp after it, in trials whose lift succeeds;
-- collision while reopening: any outer-surface (the back of a finger link, or of the palm)
-  hand-object contact during the interaction.
+- collision while reopening: an outer-surface (the back or side of a finger link, or the palm's
+  back) hand-object contact while the hand reopens: from the failure event until every
+  finger's proximal joint has first come below REOPENED_ANGLE (never, if the fingers never
+  open: then the whole rest of the interaction); `outer_contact` also records any outer contact
+  during the whole interaction (re-grasps brush the object with a finger's side, as static
+  grasps do).
 A self-collision or hand-ground contact ends a trial's interaction early (as in training):
 that simulation then holds its last command until the batch's lift starts.
 """
@@ -29,6 +33,7 @@ import numpy as np
 
 from grasp_learning.config import EnvConfig, default_config
 from grasp_learning.env import GraspVecEnv
+from grasp_msgs_py import hand
 from grasp_sim_node import lift
 from grasp_sim_node.grasp_state import SECURE_HOLD, SECURE_SPEED, relative_speed, secured_contacts
 from grasp_sim_node.object_spec import ObjectSpec
@@ -37,6 +42,8 @@ TASKS = ("static", "slide", "carried", "reactive", "close_fingers", "shallow_gra
 REACTIVE_DISTANCE = 0.02  # m, hand-object distance that triggers the reactive push
 REACTIVE_SPEED = 1.25  # m/s
 NOISE_SIGMA = 0.01  # m, Eq. 7
+REOPENED_ANGLE = 0.5  # rad: every proximal joint below it, the hand has reopened (29 deg)
+_PROX = [hand.FINGER_JOINTS.index(f"{f}_prox") for f in hand.FINGERS]
 
 
 class Policy(Protocol):
@@ -64,7 +71,8 @@ class TrialResult:
     secured_at: float | None  # s from the start of the interaction
     failure_at: float | None  # s: the push, or 0 for key initial states
     recovery_time: float | None  # s, only for successful trials with a failure event
-    outer_contact: bool
+    outer_contact: bool  # any outer-surface contact during the interaction
+    reopen_outer_contact: bool | None  # one while reopening (None: no failure event)
     ended_early: str | None  # "self_collision" or "ground" when the interaction ended early
     interaction_s: float
 
@@ -83,10 +91,17 @@ class GraspTracker:
         self.failure_at = np.full(n, 0.0 if failure_at_start else np.nan)
         self.needs_failure = needs_failure  # count only grasps after a failure event
         self.outer = np.zeros(n, bool)
+        self.reopening = np.full(n, failure_at_start)  # between a failure and the open hand
+        self.reopen_outer = np.zeros(n, bool)
 
-    def update(self, t: float, secure_now: np.ndarray, outer: np.ndarray) -> None:
-        """One control step ending at time t: the condition now, outer contacts now."""
+    def update(self, t: float, secure_now: np.ndarray, outer: np.ndarray,
+               prox: np.ndarray | None = None) -> None:  # fmt: skip
+        """One control step ending at time t: the condition now, outer contacts now, the
+        proximal joint angles (E, 3) now (None: the reopening phases stay as they are)."""
         self.outer |= outer
+        self.reopen_outer |= outer & self.reopening
+        if prox is not None:
+            self.reopening &= ~(np.asarray(prox) < REOPENED_ANGLE).all(1)
         self.hold = np.where(secure_now, self.hold + self.dt, 0.0)
         new = (self.hold >= SECURE_HOLD - 1e-9) & np.isnan(self.secured_at)
         if self.needs_failure:
@@ -98,6 +113,7 @@ class GraspTracker:
         self.failure_at[env] = t
         self.hold[env] = 0.0
         self.secured_at[env] = np.nan
+        self.reopening[env] = True
 
     def recovery_time(self, env: int, lifted: bool) -> float | None:
         fa, sa = self.failure_at[env], self.secured_at[env]
@@ -168,7 +184,7 @@ def run_trials(
         obs, _, term, _, _, c = env.advance(act)
         t = (k + 1) * dt
         ok = secured_contacts(c.inner_parts) & (relative_speed(env.sim) < SECURE_SPEED) & active
-        track.update(t, ok, c.outer & active)
+        track.update(t, ok, c.outer & active, env.sim.finger_q()[:, _PROX])
         if task == "reactive" and (~pushed & active).any():
             near = _hand_object_distance(env) < REACTIVE_DISTANCE
             for e in np.flatnonzero(near & ~pushed & active):
@@ -193,7 +209,9 @@ def run_trials(
                 obj=spec.name, task=task, index=i, seed=s, noise=noise, test=test,
                 success=r.success, reason=r.reason, time_held=r.time_held,
                 clearance=r.clearance, secured_at=sa, failure_at=fa, recovery_time=rec,
-                outer_contact=bool(track.outer[e]), ended_early=ended[e],
+                outer_contact=bool(track.outer[e]),
+                reopen_outer_contact=None if fa is None else bool(track.reopen_outer[e]),
+                ended_early=ended[e],
                 interaction_s=float(interaction[e]),
             )
         )  # fmt: skip
@@ -217,7 +235,16 @@ def summarize(results: list[TrialResult]) -> dict:
         # the key-state figure: reopened without touching the object with an outer surface
         # and reached a secured grasp whose lift succeeded (a recovery)
         "clean_reopen_success": float(
+            np.mean([r.recovery_time is not None and not r.reopen_outer_contact
+                     for r in results])
+        ),  # fmt: skip
+        # stricter: a recovery without any outer contact during the whole interaction
+        "recovered_without_any_outer_contact": float(
             np.mean([r.recovery_time is not None and not r.outer_contact for r in results])
+        ),  # fmt: skip
+        "reopen_outer_contact_fraction": (
+            float(np.mean([bool(r.reopen_outer_contact) for r in with_failure]))
+            if with_failure else None
         ),  # fmt: skip
         "outer_contact_fraction": float(np.mean([r.outer_contact for r in results])),
     }

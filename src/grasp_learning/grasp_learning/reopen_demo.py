@@ -1,0 +1,239 @@
+"""Demonstration-augmented fine-tuning of the actor: back off before reopening.
+
+Why: from a close-fingers start (paper Fig. 4) the PPO policies open their fingers at once while
+driving forward, so the finger backs fling the object away, and only 45 % of those trials end in a
+secured grasp that lifts. Three PPO fine-tunes aimed at it did not raise that (more close-fingers
+starts, a heavier r5, the `held_still` term; README runs table). Backing the wrist away from the
+object for a few steps first, then letting the very same policy act, recovers far more
+(`python scripts/backoff_probe.py`). PPO does not find that by its Gaussian exploration, so this
+module teaches it to the network by DAgger (Ross et al., 2011) with a composite expert:
+
+- expert = `BackoffExpert`: in a close-fingers episode's first `backoff_steps` control steps the
+  wrist moves straight back along the palm normal at full speed, fingers 1 and 2 stay curled and
+  finger 3 goes to the top of its action range; after that, and in every other episode, the
+  expert is the original policy itself (its deterministic mean);
+- states come from the learner's own rollouts in the training environment (round 0 executes the
+  expert, later rounds the current learner), labelled by the expert; the actor is fitted by
+  weighted least squares on its unclipped mean, the demonstrated steps weighted to a fixed share
+  of the loss, the rest anchoring the network to the original policy's behaviour.
+
+The result is one network, as before: no scripted layer runs at deployment. A PPO fine-tune
+(`grasp_train --resume --init-actor <out>`) can follow.
+
+    python -m grasp_learning.reopen_demo --model models/ppo_grasp \\
+        --config configs/ppo_f3cap.json --out runs/reopen_demo/model
+"""
+
+from __future__ import annotations
+
+import argparse
+import copy
+import json
+import sys
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from grasp_msgs_py import actions
+
+
+@dataclass
+class DemoConfig:
+    backoff_steps: int = 4
+    """control steps (0.16 s) the expert backs the wrist off at a close-fingers start"""
+    n_envs: int = 16
+    """environments per collection round"""
+    steps_per_round: int = 400
+    """control steps per environment per round (an episode is 275 with the lift phase)"""
+    rounds: int = 3
+    """collection rounds: 0 runs the expert, later ones the learner (DAgger)"""
+    p_close_fingers: float = 0.5
+    """close-fingers starts while collecting (the rest as the experiment file says)"""
+    epochs: int = 30
+    """passes over the aggregated data after each round"""
+    batch_size: int = 256
+    """minibatch of the least-squares fit"""
+    learning_rate: float = 1e-4
+    """Adam learning rate"""
+    demo_share: float = 0.3
+    """share of the loss carried by the demonstrated (backing-off) steps"""
+    seed: int = 1
+    """seed of the environments and of the minibatch order"""
+
+
+def backoff_action(n: int) -> np.ndarray:
+    """The expert's normalised action while backing off (n, 7): straight back along the palm
+    normal at full speed, no turn, spread 0, fingers 1 and 2 fully curled, finger 3 at the top
+    of its action range (it cannot stay further closed: `ActionScale.f3_max`)."""
+    a = np.zeros((n, actions.ACTION_SIZE))
+    a[:, 0] = -1.0  # vx (palm frame, along the palm normal): away from the object
+    a[:, 4:7] = 1.0
+    return a
+
+
+class BackoffExpert:
+    """A policy (trial-runner interface) that backs off for `steps` control steps from the start
+    of every close-fingers trial, then acts as `inner`. For probes: `scripts/backoff_probe.py`."""
+
+    def __init__(self, inner, steps: int, close_fingers: bool = True):
+        self.inner, self.steps, self.active = inner, steps, close_fingers
+        self.k = 0
+
+    def reset(self, env_ids: np.ndarray | None = None) -> None:
+        self.inner.reset(env_ids)
+        self.k = 0
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        a = np.asarray(self.inner(obs), dtype=float)
+        if self.active and self.k < self.steps:
+            a = backoff_action(len(a))
+        self.k += 1
+        return a
+
+
+def _mean(actor: torch.nn.Module, policy, obs: np.ndarray) -> np.ndarray:
+    """The actor's unclipped mean for raw observations (normalised as `policy` does)."""
+    with torch.no_grad():
+        x = torch.as_tensor(policy.normalize(obs.astype(np.float64)), dtype=torch.float32)
+        return actor(x).numpy().astype(np.float64)
+
+
+def collect(env, policy, learner, dc: DemoConfig, use_expert: bool):
+    """One round: (obs, expert label, demonstrated?) for every interaction step of `env`'s
+    rollouts, executing the expert (`use_expert`) or the learner (clipped, as deployed)."""
+    xs, ys, demo = [], [], []
+    obs = env.reset()
+    for _ in range(dc.steps_per_round):
+        steps = env.steps.copy()
+        kinds = np.array([s.kind for s in env.starts])
+        acting = steps < env.cfg.max_steps  # the frozen lift phase ignores actions
+        is_demo = (kinds == "close_fingers") & (steps < dc.backoff_steps)
+        label = _mean(policy.actor, policy, obs)
+        label[is_demo] = backoff_action(int(is_demo.sum()))
+        xs.append(obs[acting])
+        ys.append(label[acting])
+        demo.append(is_demo[acting])
+        act = label if use_expert else _mean(learner, policy, obs)
+        obs, *_ = env.step(np.clip(act, -1.0, 1.0))
+    return np.concatenate(xs), np.concatenate(ys), np.concatenate(demo)
+
+
+def fit(learner, policy, x, y, demo, dc: DemoConfig, rng: np.random.Generator) -> float:
+    """Weighted least squares of the learner's mean on the labels; returns the last epoch's
+    loss. Demonstrated steps carry `demo_share` of the weight, the others the rest."""
+    n_demo = max(int(demo.sum()), 1)
+    n_rest = max(len(demo) - n_demo, 1)
+    w = np.where(demo, dc.demo_share / n_demo, (1.0 - dc.demo_share) / n_rest) * len(demo)
+    xt = torch.as_tensor(policy.normalize(x.astype(np.float64)), dtype=torch.float32)
+    yt = torch.as_tensor(y, dtype=torch.float32)
+    wt = torch.as_tensor(w, dtype=torch.float32)
+    opt = torch.optim.Adam(learner.parameters(), lr=dc.learning_rate)
+    learner.train()
+    loss_sum = 0.0
+    for _ in range(dc.epochs):
+        order = rng.permutation(len(x))
+        loss_sum, count = 0.0, 0
+        for i in range(0, len(order), dc.batch_size):
+            b = torch.as_tensor(order[i:i + dc.batch_size])
+            err = ((learner(xt[b]) - yt[b]) ** 2).sum(1)
+            loss = (wt[b] * err).mean()
+            opt.zero_grad()
+            loss.backward()
+            opt.step()
+            loss_sum += loss.item() * len(b)
+            count += len(b)
+        loss_sum /= count
+    learner.eval()
+    return loss_sum
+
+
+def save(learner, policy, model_dir: Path, out: Path, card_extra: dict) -> Path:
+    """The learner in the shipped format: its layers, the original observation statistics and
+    the original card with `card_extra` merged in."""
+    from safetensors.torch import load_file, save_file
+
+    from grasp_policy_node.policy import CARD, WEIGHTS, LearnedPolicy
+
+    src = load_file(str(model_dir / WEIGHTS))
+    tensors = {f"actor.{k}": v.detach().float().contiguous()
+               for k, v in learner.state_dict().items()}  # fmt: skip
+    tensors["obs_rms.mean"] = src["obs_rms.mean"]
+    tensors["obs_rms.var"] = src["obs_rms.var"]
+    out.mkdir(parents=True, exist_ok=True)
+    save_file(tensors, str(out / WEIGHTS))
+    card = json.loads((model_dir / CARD).read_text())
+    card.pop("evaluations", None)  # they were the original policy's
+    card.pop("training_eval", None)
+    card.update(card_extra)
+    (out / CARD).write_text(json.dumps(card, indent=2, sort_keys=True, default=float) + "\n")
+    LearnedPolicy(out)
+    return out
+
+
+def run(model_dir: Path, env_cfg, out: Path, dc: DemoConfig, log=print) -> dict:
+    from grasp_learning.env import GraspVecEnv
+    from grasp_learning.export import git_commit
+    from grasp_policy_node.policy import LearnedPolicy
+
+    t0 = time.time()
+    policy = LearnedPolicy(model_dir)
+    learner = copy.deepcopy(policy.actor)
+    cfg = copy.deepcopy(env_cfg)
+    cfg.p_close_fingers = dc.p_close_fingers
+    env = GraspVecEnv(dc.n_envs, cfg, seed=dc.seed)
+    rng = np.random.default_rng(dc.seed)
+    data: list[tuple] = []
+    history = []
+    for r in range(dc.rounds):
+        x, y, demo = collect(env, policy, learner, dc, use_expert=(r == 0))
+        data.append((x, y, demo))
+        xa, ya, da = (np.concatenate(p) for p in zip(*data, strict=True))
+        loss = fit(learner, policy, xa, ya, da, dc, rng)
+        # how far the learner is from its labels on the demonstrated steps (normalised units)
+        gap = float(np.abs(_mean(learner, policy, xa[da]).clip(-1, 1) - ya[da]).mean()) \
+            if da.any() else float("nan")  # fmt: skip
+        history.append({"round": r, "samples": int(len(xa)), "demo_samples": int(da.sum()),
+                        "loss": loss, "demo_abs_error": gap})  # fmt: skip
+        log(f"round {r}: {len(xa)} samples ({int(da.sum())} demonstrated), loss {loss:.4f}, "
+            f"mean |error| on demonstrated steps {gap:.3f}")
+    extra = {"demo_finetune": {"from": str(model_dir), "config": asdict(dc), "rounds": history,
+                               "wall_s": time.time() - t0, "git_commit": git_commit(),
+                               "method": "DAgger with a back-off-then-original-policy expert "
+                                         "(grasp_learning.reopen_demo)"}}  # fmt: skip
+    save(learner, policy, model_dir, out, extra)
+    return extra["demo_finetune"]
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m grasp_learning.reopen_demo",
+                                 description=__doc__.split("\n")[0])  # fmt: skip
+    ap.add_argument("--model", type=Path, default=Path("models/ppo_grasp"),
+                    help="the policy to start from (and the expert after the back-off)")
+    ap.add_argument("--config", help="experiment JSON whose env section to collect in "
+                                     "(default: the model card's)")  # fmt: skip
+    ap.add_argument("--out", type=Path, required=True, help="model directory to write")
+    for f in DemoConfig.__dataclass_fields__.values():
+        ap.add_argument("--" + f.name.replace("_", "-"), type=type(f.default), default=f.default)
+    args = ap.parse_args(argv)
+    from grasp_learning.evaluate import load_env_config
+    from grasp_learning.train import TrainConfig
+    from grasp_policy_node.policy import PolicyLoadError, read_card
+
+    try:
+        card = read_card(args.model)
+    except PolicyLoadError as e:
+        ap.error(f"--model {args.model}: {e}")
+    env_cfg = TrainConfig.from_file(args.config).env if args.config else load_env_config(None, card)
+    dc = DemoConfig(**{k: getattr(args, k) for k in DemoConfig.__dataclass_fields__})
+    if dc.backoff_steps < 1 or dc.rounds < 1 or dc.n_envs < 1 or not 0 < dc.demo_share < 1:
+        ap.error("--backoff-steps, --rounds and --n-envs must be >= 1, --demo-share in (0, 1)")
+    out = run(args.model, env_cfg, args.out, dc)
+    print(f"wrote {args.out} ({out['wall_s'] / 60:.1f} min)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

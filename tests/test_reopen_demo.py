@@ -1,0 +1,71 @@
+"""The back-off expert and the demonstration fine-tune (grasp_learning.reopen_demo)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from grasp_learning import reopen_demo
+from grasp_learning.evaluate import load_env_config
+from grasp_msgs_py import actions
+from grasp_policy_node.policy import LearnedPolicy, read_card
+
+SHIPPED = Path(__file__).resolve().parents[1] / "models" / "ppo_grasp"
+
+
+class Constant:
+    def __init__(self, value: float):
+        self.value, self.resets = value, 0
+
+    def reset(self, env_ids=None) -> None:
+        self.resets += 1
+
+    def __call__(self, obs):
+        return np.full((len(obs), actions.ACTION_SIZE), self.value)
+
+
+def test_backoff_action_moves_straight_back_with_the_fingers_curled():
+    a = reopen_demo.backoff_action(3)
+    v, f = actions.to_physical(a)
+    np.testing.assert_allclose(v, [[-actions.ActionScale().v, 0.0, 0.0]] * 3)
+    np.testing.assert_allclose(f[:, 0], 0.0)  # no spread
+    scale = actions.ActionScale()
+    np.testing.assert_allclose(f[:, 1:], [[scale.prox_max, scale.prox_max, scale.f3_max]] * 3)
+
+
+def test_backoff_expert_overrides_the_first_steps_only_and_resets():
+    inner = Constant(0.25)
+    ex = reopen_demo.BackoffExpert(inner, steps=2)
+    ex.reset(np.arange(4))
+    obs = np.zeros((4, 5))
+    out = [ex(obs) for _ in range(4)]
+    for a in out[:2]:
+        np.testing.assert_array_equal(a, reopen_demo.backoff_action(4))
+    for a in out[2:]:
+        np.testing.assert_array_equal(a, 0.25)
+    ex.reset()
+    np.testing.assert_array_equal(ex(obs), reopen_demo.backoff_action(4))
+    assert inner.resets == 2
+    off = reopen_demo.BackoffExpert(Constant(0.1), steps=0)
+    off.reset()
+    np.testing.assert_array_equal(off(obs), 0.1)
+
+
+def test_fine_tune_fits_the_demonstrations_and_writes_a_loadable_model(tmp_path):
+    cfg = load_env_config(None, read_card(SHIPPED))
+    cfg.objects = ("cube",)
+    dc = reopen_demo.DemoConfig(n_envs=4, steps_per_round=12, rounds=2, epochs=150,
+                                learning_rate=1e-3, batch_size=32,
+                                p_close_fingers=1.0, backoff_steps=3)  # fmt: skip
+    info = reopen_demo.run(SHIPPED, cfg, tmp_path / "m", dc, log=lambda *_: None)
+    first, last = info["rounds"]
+    assert first["demo_samples"] == 12 and last["samples"] == 2 * 4 * 12
+    assert last["demo_abs_error"] < 0.1  # the learner now backs off where it was shown to
+    policy = LearnedPolicy(tmp_path / "m")
+    card = json.loads((tmp_path / "m" / "policy.json").read_text())
+    assert card["demo_finetune"]["config"]["backoff_steps"] == 3
+    assert "evaluations" not in card and card["total_steps"] == read_card(SHIPPED)["total_steps"]
+    shipped = LearnedPolicy(SHIPPED)
+    np.testing.assert_array_equal(policy.obs_mean, shipped.obs_mean)
