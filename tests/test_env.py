@@ -32,6 +32,7 @@ def test_observation_layout_and_spaces(specs):
     obs, rew, term, trunc, infos = env.step(np.zeros((3, 7)))
     assert set(k for k in infos[0] if k.startswith("r/")) == {
         "r/reach", "r/align", "r/enclose", "r/contact", "r/object_speed", "r/secured_contact",
+        "r/held_still",
         "r/self_collision", "r/approach", "r/carried", "r/outer_contact",
     }  # fmt: skip
 

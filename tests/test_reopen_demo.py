@@ -6,6 +6,7 @@ import json
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from grasp_learning import reopen_demo
 from grasp_learning.evaluate import load_env_config
@@ -69,3 +70,20 @@ def test_fine_tune_fits_the_demonstrations_and_writes_a_loadable_model(tmp_path)
     assert "evaluations" not in card and card["total_steps"] == read_card(SHIPPED)["total_steps"]
     shipped = LearnedPolicy(SHIPPED)
     np.testing.assert_array_equal(policy.obs_mean, shipped.obs_mean)
+
+
+def test_collection_pushes_armed_episodes_once_the_hand_is_near(monkeypatch):
+    from grasp_learning import trial
+    from grasp_learning.env import GraspVecEnv
+
+    cfg = load_env_config(None, read_card(SHIPPED))
+    cfg.objects = ("cube",)
+    env = GraspVecEnv(3, cfg, seed=2)
+    env.reset()
+    monkeypatch.setattr(trial, "_hand_object_distance", lambda env: np.array([0.0, 0.5, 0.0]))
+    before = env.sim.object_vel()[:, :3].copy()
+    pushed = reopen_demo._push(env, np.random.default_rng(0), np.array([True, True, False]))
+    assert pushed.tolist() == [0]  # armed and near; env 1 is armed but far, env 2 not armed
+    dv = env.sim.object_vel()[:, :3] - before
+    assert np.linalg.norm(dv[0]) == pytest.approx(trial.REACTIVE_SPEED) and dv[0, 2] == 0.0
+    np.testing.assert_allclose(dv[1:], 0.0)

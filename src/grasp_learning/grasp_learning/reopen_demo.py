@@ -52,6 +52,12 @@ class DemoConfig:
     """collection rounds: 0 runs the expert, later ones the learner (DAgger)"""
     p_close_fingers: float = 0.5
     """close-fingers starts while collecting (the rest as the experiment file says)"""
+    p_carried: float = 0.0
+    """carried (moving) objects among the other starts while collecting"""
+    p_push: float = 0.0
+    """share of the other episodes pushed as the trial runner's reactive task pushes (1.25 m/s,
+    random horizontal direction, once the hand is within 2 cm), so that the states after a
+    push are labelled by the original policy too"""
     epochs: int = 30
     """passes over the aggregated data after each round"""
     batch_size: int = 256
@@ -101,14 +107,32 @@ def _mean(actor: torch.nn.Module, policy, obs: np.ndarray) -> np.ndarray:
         return actor(x).numpy().astype(np.float64)
 
 
-def collect(env, policy, learner, dc: DemoConfig, use_expert: bool):
+def _push(env, rng: np.random.Generator, armed: np.ndarray) -> np.ndarray:
+    """The reactive task's push for the armed envs whose hand is now within its distance;
+    returns the envs pushed."""
+    from grasp_learning import trial
+
+    near = trial._hand_object_distance(env) < trial.REACTIVE_DISTANCE
+    pushed = np.flatnonzero(armed & near)
+    for e in pushed:
+        ang = rng.uniform(0, 2 * np.pi)
+        env.sim.push([e], np.array([[np.cos(ang), np.sin(ang), 0.0]]) * trial.REACTIVE_SPEED)
+    return pushed
+
+
+def collect(env, policy, learner, dc: DemoConfig, use_expert: bool,
+            rng: np.random.Generator | None = None):  # fmt: skip
     """One round: (obs, expert label, demonstrated?) for every interaction step of `env`'s
     rollouts, executing the expert (`use_expert`) or the learner (clipped, as deployed)."""
+    rng = rng or np.random.default_rng(dc.seed)
     xs, ys, demo = [], [], []
     obs = env.reset()
+    armed = np.zeros(env.n_envs, bool)  # a push is still due in this episode
     for _ in range(dc.steps_per_round):
         steps = env.steps.copy()
         kinds = np.array([s.kind for s in env.starts])
+        fresh = steps == 0
+        armed[fresh] = (kinds[fresh] == "normal") & (rng.random(int(fresh.sum())) < dc.p_push)
         acting = steps < env.cfg.max_steps  # the frozen lift phase ignores actions
         is_demo = (kinds == "close_fingers") & (steps < dc.backoff_steps)
         label = _mean(policy.actor, policy, obs)
@@ -118,6 +142,9 @@ def collect(env, policy, learner, dc: DemoConfig, use_expert: bool):
         demo.append(is_demo[acting])
         act = label if use_expert else _mean(learner, policy, obs)
         obs, *_ = env.step(np.clip(act, -1.0, 1.0))
+        if armed.any():
+            interacting = (env.steps > 0) & (env.steps < env.cfg.max_steps)
+            armed[_push(env, rng, armed & interacting)] = False
     return np.concatenate(xs), np.concatenate(ys), np.concatenate(demo)
 
 
@@ -183,12 +210,13 @@ def run(model_dir: Path, env_cfg, out: Path, dc: DemoConfig, log=print) -> dict:
     learner = copy.deepcopy(policy.actor)
     cfg = copy.deepcopy(env_cfg)
     cfg.p_close_fingers = dc.p_close_fingers
+    cfg.p_carried = dc.p_carried
     env = GraspVecEnv(dc.n_envs, cfg, seed=dc.seed)
     rng = np.random.default_rng(dc.seed)
     data: list[tuple] = []
     history = []
     for r in range(dc.rounds):
-        x, y, demo = collect(env, policy, learner, dc, use_expert=(r == 0))
+        x, y, demo = collect(env, policy, learner, dc, use_expert=(r == 0), rng=rng)
         data.append((x, y, demo))
         xa, ya, da = (np.concatenate(p) for p in zip(*data, strict=True))
         loss = fit(learner, policy, xa, ya, da, dc, rng)
