@@ -308,8 +308,11 @@ def main(args: list[str] | None = None) -> int:
         rclpy.logging.get_logger("policy_node").fatal(str(e))
         rc = 1
     except Exception as e:  # noqa: BLE001 - other start-up errors: one clear line, exit 1
-        rclpy.logging.get_logger("policy_node").fatal(f"{type(e).__name__}: {e}")
-        rc = 1
+        # a Ctrl-C / SIGTERM shuts the context down, also inside a running callback, whose
+        # next rclpy call then raises: a clean stop, not an error
+        if rclpy.ok():
+            rclpy.logging.get_logger("policy_node").fatal(f"{type(e).__name__}: {e}")
+            rc = 1
     finally:
         if node is not None:
             node.destroy_node()

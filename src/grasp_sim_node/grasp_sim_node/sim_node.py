@@ -806,8 +806,11 @@ def main(args: list[str] | None = None) -> int:
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except Exception as e:  # noqa: BLE001 - start-up errors: one clear line, exit 1
-        rclpy.logging.get_logger("sim_node").fatal(f"{type(e).__name__}: {e}")
-        rc = 1
+        # a Ctrl-C / SIGTERM shuts the context down, also inside a running callback, whose
+        # next rclpy call then raises: a clean stop, not an error
+        if rclpy.ok():
+            rclpy.logging.get_logger("sim_node").fatal(f"{type(e).__name__}: {e}")
+            rc = 1
     finally:
         if node is not None:
             node.close()
