@@ -152,10 +152,12 @@ def test_launch_file_matches_the_launcher() -> None:
 
 
 def test_launcher_demo_end_to_end() -> None:
-    """`grasp_launch --headless --scenario demo --policy scripted`, as the README runs it."""
+    """`grasp_launch --headless --scenario demo --policy scripted`, as the README runs it: at
+    the parameter file's real-time cap (5). The demo times its push from the status topic;
+    uncapped (0), it landed at 0.95-1.00 s with the machine's load and the scripted grasp
+    dropped the cube in 2 of 4 full-suite runs; capped, at 0.96 s in each of 4 runs here."""
     cmd = [str(Path(sys.executable).parent / "grasp_launch"), "--headless", "--scenario", "demo",
-           "--policy", "scripted", "--domain-id", str(DOMAINS["launcher"]),
-           "--real-time-factor", "0"]  # fmt: skip
+           "--policy", "scripted", "--domain-id", str(DOMAINS["launcher"])]  # fmt: skip
     t0 = time.monotonic()
     out = subprocess.run(cmd, capture_output=True, text=True, timeout=180, cwd=REPO,
                          env=contract.ros_env(DOMAINS["launcher"]))  # fmt: skip
