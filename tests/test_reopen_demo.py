@@ -82,7 +82,8 @@ def test_collection_pushes_armed_episodes_once_the_hand_is_near(monkeypatch):
     env.reset()
     monkeypatch.setattr(trial, "_hand_object_distance", lambda env: np.array([0.0, 0.5, 0.0]))
     before = env.sim.object_vel()[:, :3].copy()
-    pushed = reopen_demo._push(env, np.random.default_rng(0), np.array([True, True, False]))
+    pushed = trial.reactive_push(env, np.array([True, True, False]),
+                                 [np.random.default_rng(0)] * 3)  # as reopen_demo.collect calls it
     assert pushed.tolist() == [0]  # armed and near; env 1 is armed but far, env 2 not armed
     dv = env.sim.object_vel()[:, :3] - before
     assert np.linalg.norm(dv[0]) == pytest.approx(trial.REACTIVE_SPEED) and dv[0, 2] == 0.0

@@ -107,23 +107,12 @@ def _mean(actor: torch.nn.Module, policy, obs: np.ndarray) -> np.ndarray:
         return actor(x).numpy().astype(np.float64)
 
 
-def _push(env, rng: np.random.Generator, armed: np.ndarray) -> np.ndarray:
-    """The reactive task's push for the armed envs whose hand is now within its distance;
-    returns the envs pushed."""
-    from grasp_learning import trial
-
-    near = trial._hand_object_distance(env) < trial.REACTIVE_DISTANCE
-    pushed = np.flatnonzero(armed & near)
-    for e in pushed:
-        ang = rng.uniform(0, 2 * np.pi)
-        env.sim.push([e], np.array([[np.cos(ang), np.sin(ang), 0.0]]) * trial.REACTIVE_SPEED)
-    return pushed
-
-
 def collect(env, policy, learner, dc: DemoConfig, use_expert: bool,
             rng: np.random.Generator | None = None):  # fmt: skip
     """One round: (obs, expert label, demonstrated?) for every interaction step of `env`'s
     rollouts, executing the expert (`use_expert`) or the learner (clipped, as deployed)."""
+    from grasp_learning import trial
+
     rng = rng or np.random.default_rng(dc.seed)
     xs, ys, demo = [], [], []
     obs = env.reset()
@@ -144,7 +133,7 @@ def collect(env, policy, learner, dc: DemoConfig, use_expert: bool,
         obs, *_ = env.step(np.clip(act, -1.0, 1.0))
         if armed.any():
             interacting = (env.steps > 0) & (env.steps < env.cfg.max_steps)
-            armed[_push(env, rng, armed & interacting)] = False
+            armed[trial.reactive_push(env, armed & interacting, [rng] * env.n_envs)] = False
     return np.concatenate(xs), np.concatenate(ys), np.concatenate(demo)
 
 

@@ -134,6 +134,16 @@ def _hand_object_distance(env: GraspVecEnv) -> np.ndarray:
     return out
 
 
+def reactive_push(env: GraspVecEnv, armed: np.ndarray, rngs) -> np.ndarray:
+    """The reactive task's push: each armed env whose hand is within REACTIVE_DISTANCE of the
+    object gets REACTIVE_SPEED in a horizontal direction drawn from rngs[e]; returns those envs."""
+    pushed = np.flatnonzero(armed & (_hand_object_distance(env) < REACTIVE_DISTANCE))
+    for e in pushed:
+        ang = rngs[e].uniform(0, 2 * np.pi)
+        env.sim.push([e], np.array([[np.cos(ang), np.sin(ang), 0.0]]) * REACTIVE_SPEED)
+    return pushed
+
+
 def prepare_trials(env: GraspVecEnv, obj_name: str, task: str, indices: list[int]) -> list[int]:
     """Give row r of `env` (one object, obj 0) the start and random stream of trial indices[r]
     of `task`, for its next reset; returns the seeds."""
@@ -186,10 +196,7 @@ def run_trials(
         ok = secured_contacts(c.inner_parts) & (relative_speed(env.sim) < SECURE_SPEED) & active
         track.update(t, ok, c.outer & active, env.sim.finger_q()[:, _PROX])
         if task == "reactive" and (~pushed & active).any():
-            near = _hand_object_distance(env) < REACTIVE_DISTANCE
-            for e in np.flatnonzero(near & ~pushed & active):
-                ang = push_rng[e].uniform(0, 2 * np.pi)
-                env.sim.push([e], np.array([[np.cos(ang), np.sin(ang), 0.0]]) * REACTIVE_SPEED)
+            for e in reactive_push(env, ~pushed & active, push_rng):
                 pushed[e] = True
                 track.failure(e, t)
         for e in np.flatnonzero(term & active):
