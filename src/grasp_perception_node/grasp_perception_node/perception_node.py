@@ -39,7 +39,7 @@ from sensor_msgs.msg import JointState, PointCloud2
 from std_msgs.msg import String
 from visualization_msgs.msg import MarkerArray
 
-from grasp_msgs_py import contract, hand, obs_layout, qos, services
+from grasp_msgs_py import contract, hand, obs_layout, qos, services, stopping
 from grasp_msgs_py import convert as cv
 from grasp_perception_node.filters import DEFAULT_CUTOFFS
 from grasp_perception_node.observation import Perception
@@ -318,6 +318,7 @@ class PerceptionNode(Node):
 
 
 def main(args: list[str] | None = None) -> int:
+    stopping.watch_sigint()
     rclpy.init(args=args)
     node = None
     rc = 0
@@ -327,9 +328,7 @@ def main(args: list[str] | None = None) -> int:
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except Exception as e:  # noqa: BLE001 - start-up errors: one clear line, exit 1
-        # a Ctrl-C / SIGTERM shuts the context down, also inside a running callback, whose
-        # next rclpy call then raises: a clean stop, not an error
-        if rclpy.ok():
+        if not stopping.requested():  # else Ctrl-C surfacing from rclpy's C++ code: a stop
             rclpy.logging.get_logger("perception_node").fatal(f"{type(e).__name__}: {e}")
             rc = 1
     finally:

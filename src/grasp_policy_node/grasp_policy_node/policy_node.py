@@ -40,7 +40,7 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
-from grasp_msgs_py import actions, contract, obs_layout, qos, services
+from grasp_msgs_py import actions, contract, obs_layout, qos, services, stopping
 from grasp_msgs_py import convert as cv
 from grasp_policy_node.action_filter import DEFAULT_CUTOFF_HZ, ActionFilter
 
@@ -296,6 +296,7 @@ class PolicyNode(Node):
 
 
 def main(args: list[str] | None = None) -> int:
+    stopping.watch_sigint()
     rclpy.init(args=args)
     node = None
     rc = 0
@@ -308,9 +309,7 @@ def main(args: list[str] | None = None) -> int:
         rclpy.logging.get_logger("policy_node").fatal(str(e))
         rc = 1
     except Exception as e:  # noqa: BLE001 - other start-up errors: one clear line, exit 1
-        # a Ctrl-C / SIGTERM shuts the context down, also inside a running callback, whose
-        # next rclpy call then raises: a clean stop, not an error
-        if rclpy.ok():
+        if not stopping.requested():  # else Ctrl-C surfacing from rclpy's C++ code: a stop
             rclpy.logging.get_logger("policy_node").fatal(f"{type(e).__name__}: {e}")
             rc = 1
     finally:

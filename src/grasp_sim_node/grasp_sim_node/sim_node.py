@@ -56,7 +56,7 @@ from sensor_msgs.msg import CameraInfo, JointState, PointCloud2
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
-from grasp_msgs_py import actions, contract, hand, qos, services
+from grasp_msgs_py import actions, contract, hand, qos, services, stopping
 from grasp_msgs_py import convert as cv
 from grasp_sim_node import key_states, lift, placement
 from grasp_sim_node.grasp_state import SECURE_HOLD, SECURE_SPEED, relative_speed, secured_contacts
@@ -796,6 +796,7 @@ class SimNode(Node):
 
 
 def main(args: list[str] | None = None) -> int:
+    stopping.watch_sigint()
     rclpy.init(args=args)
     node = None
     rc = 0
@@ -806,9 +807,7 @@ def main(args: list[str] | None = None) -> int:
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except Exception as e:  # noqa: BLE001 - start-up errors: one clear line, exit 1
-        # a Ctrl-C / SIGTERM shuts the context down, also inside a running callback, whose
-        # next rclpy call then raises: a clean stop, not an error
-        if rclpy.ok():
+        if not stopping.requested():  # else Ctrl-C surfacing from rclpy's C++ code: a stop
             rclpy.logging.get_logger("sim_node").fatal(f"{type(e).__name__}: {e}")
             rc = 1
     finally:
