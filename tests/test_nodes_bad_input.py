@@ -339,3 +339,16 @@ def test_sim_bad_commands_and_requests(stack) -> None:
     start = np.asarray(info["filter_start"])
     assert (start[:3] == 0).all() and (start[4:] >= 0.75).all(), start
     assert node.returncode is None
+    # an armed push: a second one is refused while it waits, a reset discards it
+    armed = client.disturb(kind="push", vector=[0.0, 0.5, 0.0], within=0.001)
+    assert armed["armed"], armed
+    ok, reason = client.request(contract.SRV_DISTURB, kind="push", vector=[0.0, 0.5, 0.0],
+                                within=0.01)  # fmt: skip
+    assert not ok and "a push is armed already" in reason, reason
+    assert client.wait_for(lambda c: c.get("armed") is True, 10.0) is not None
+    since = len(node.tail)
+    info = client.reset(object="cube", seed=4)
+    wait_log(node, "the reset discards the armed push", since=since)
+    c = client.wait_for(lambda c: c.get("episode") == info["episode"], 10.0)
+    assert c is not None and c["armed"] is False and c["disturbance"] is None, c
+    assert node.returncode is None

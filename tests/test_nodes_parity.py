@@ -5,7 +5,9 @@ reset, with the same actions; the observations must agree to float32 precision.
 The test plays the policy: an open-loop action sequence (reach forward, then close the hand, so
 that contacts and finger torques are covered whatever a policy would do) steps the environment,
 and the same actions go through the ActionFilter (the policy node's job; the environment filters
-internally) to the simulator node as the commands answering the latest clouds.
+internally) to the simulator node as the commands answering the latest clouds. A push armed
+through /grasp/disturb (`within` the reactive task's 2 cm) must fire at the control step where
+the trial runner's rule (grasp_sim_node.reactive) pushes the offline environment's object.
 """
 
 from __future__ import annotations
@@ -25,6 +27,7 @@ DOMAIN_ID = 77  # and 78 (full-frame clouds)
 REPO = Path(__file__).resolve().parents[1]
 PARAMS = REPO / "config" / "stack.yaml"
 START = {"x": 0.3, "y": 0.05, "yaw": 0.2}
+PUSH = [-0.3, 0.1, 0.0]  # m/s in the palm frame: into the hand and sideways, so it still closes
 STEPS = 55  # 2.2 s: approach, first contacts, closing
 REACH_STEPS = 33
 
@@ -77,9 +80,11 @@ def test_stack_observation_equals_offline_env(nodes) -> None:
 
     from grasp_learning.config import default_config
     from grasp_learning.env import GraspEnv
+    from grasp_msgs_py import hand
     from grasp_policy_node.action_filter import ActionFilter
     from grasp_sim_node import objects
     from grasp_sim_node.placement import Placement
+    from grasp_sim_node.reactive import REACTIVE_DISTANCE, hand_object_distance
 
     client, children = nodes
     got: dict[int, np.ndarray] = {}
@@ -107,7 +112,10 @@ def test_stack_observation_equals_offline_env(nodes) -> None:
         "placement": Placement(xy=np.array([START["x"], START["y"]]), yaw=START["yaw"]),
     })  # fmt: skip
     info = client.reset(object="cube", motion="static", **START)
+    armed = client.disturb(kind="push", vector=PUSH, frame="palm", within=REACTIVE_DISTANCE)
+    assert armed["armed"] and armed["t"] == 0.0, armed  # lockstep: nothing has run yet
     stamp_ns = info["reset_ns"]
+    pushed_at = None  # the offline env's push: control step, world vector
     filt = ActionFilter(1, cfg.action_cutoff_hz)
     worst = np.zeros(obs_layout.SIZE)
 
@@ -126,12 +134,24 @@ def test_stack_observation_equals_offline_env(nodes) -> None:
             break
         a = action(k)
         obs_env, *_ = env.step(a[0])
+        sim = env.vec.sim
+        if pushed_at is None and hand_object_distance(sim)[0] < REACTIVE_DISTANCE:
+            dv = hand.yaw_matrix(sim.wrist_q()[0, 3]) @ np.asarray(PUSH)
+            sim.push([0], dv[None])
+            pushed_at = (k + 1, dv)
         cmd_pub.publish(cv.command_to_msg(np.clip(filt(a)[0], -1, 1), cv.stamp_from_ns(stamp_ns)))
         stamp_ns += 40_000_000  # one control period
 
     by_field = {f.name: float(worst[S[f.name]].max()) for f in obs_layout.FIELDS}
     print("largest |stack - env| per field (V: beyond the float32 slack):", by_field)
     assert got, "no observations"
+    assert pushed_at is not None, "the hand never came within the push's distance"
+    fired = client.wait_for(lambda c: c.get("disturbance") is not None, 10.0)
+    assert fired is not None, "the armed push never fired"
+    push = fired["disturbance"]
+    assert push["t"] == pytest.approx(pushed_at[0] * 0.04), (push, pushed_at)
+    np.testing.assert_allclose(push["vector"], pushed_at[1], atol=1e-12)
+    assert push["distance"] < REACTIVE_DISTANCE and not fired["armed"], fired
     # the episode really did something: the fingers closed on the object (torques)
     assert float(np.abs(obs_env[S["q"]]).max()) > 0.3, "the fingers never closed"
     assert float(np.abs(obs_env[S["tau"]]).max()) > 0.05, "no finger torque"

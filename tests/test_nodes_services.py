@@ -81,6 +81,14 @@ def test_disturb_kinds() -> None:
     r = services.parse_disturb({"kind": "teleport", "position": [0.3, 0, 0], "quat": [2, 0, 0, 0]})
     assert r.quat == [1.0, 0.0, 0.0, 0.0]  # normalised
     assert services.parse_disturb({"kind": "teleport", "position": [0.3, 0, 0]}).quat is None
+    r = services.parse_disturb({"kind": "push", "vector": [0, 1.25, 0], "frame": "palm",
+                                "within": 0.02, "latest": 4})  # fmt: skip
+    assert (r.frame, r.within, r.latest) == ("palm", 0.02, 4.0)
+    assert r.as_dict() == {"kind": "push", "vector": [0.0, 1.25, 0.0], "frame": "palm",
+                           "within": 0.02, "latest": 4.0}  # fmt: skip
+    r = services.parse_disturb({"kind": "force", "vector": [1, 0, 0], "duration": 1,
+                                "frame": "palm"})  # fmt: skip
+    assert r.frame == "palm" and r.within is None
 
 
 @pytest.mark.parametrize(
@@ -102,6 +110,13 @@ def test_disturb_kinds() -> None:
         ({"kind": "teleport", "position": [0.3, 0, -1]}, ["position[2]=-1 is outside"]),
         ({"kind": "teleport", "position": [0.3, 0, 0], "quat": [0, 0, 0, 0]}, ["quat must not"]),
         ({"kind": "teleport", "vector": [0, 0, 0]}, ["kind=teleport needs position"]),
+        ({"kind": "push", "vector": [0, 1, 0], "frame": "hand"}, ["frame='hand'", "world, palm"]),
+        ({"kind": "push", "vector": [0, 1, 0], "within": -0.1}, ["within=-0.1 is outside"]),
+        ({"kind": "push", "vector": [0, 1, 0], "latest": 2.0}, ["latest needs within"]),
+        ({"kind": "force", "vector": [0, 0, 5], "duration": 1.0, "within": 0.02},
+         ["within is not an argument of kind=force"]),
+        ({"kind": "teleport", "position": [0.3, 0, 0], "frame": "palm"},
+         ["frame is not an argument of kind=teleport"]),
     ],
 )  # fmt: skip
 def test_disturb_refusals(args: dict, words: list[str]) -> None:

@@ -19,7 +19,6 @@ import pytest
 
 from grasp_msgs_py import contract
 from grasp_msgs_py.launcher import (
-    EXIT_FAILED,
     EXIT_OK,
     DemoOptions,
     StackClient,
@@ -33,8 +32,10 @@ PARAMS = REPO / "config" / "stack.yaml"
 MODEL = REPO / "models" / "ppo_grasp"
 DOMAINS = {"scripted": 85, "learned": 86, "launcher": 87}
 EPISODE_S = 8.0  # the interaction's length in training and in the trial runner
-# The reactive scenario: a carried cube, pushed once the perceived hand-object distance is below
-# 2 cm (the trial runner's REACTIVE_DISTANCE); its seed and push are the demo's.
+# The reactive scenario: a carried cube, pushed by the simulator once the hand is within 2 cm (the
+# trial runner's trigger, grasp_sim_node.reactive), so the same scenario every run; its seed and
+# push are the demo's, one that the scripted baseline and the shipped policy both recover from
+# (the rate over scenarios: scripts/stack_push_sweep.py, README Results).
 REACTIVE = DemoOptions()
 
 
@@ -99,7 +100,8 @@ def test_push_mid_grasp_is_followed_by_a_secured_regrasp(stack) -> None:
     lines: list[str] = []
     out = run_demo(client, REACTIVE, lines.append, alive)
     lift, push = out["lift"], out["push"]
-    assert push["t"] > 0.0, out
+    assert push["t"] > 0.0 and push["distance"] < REACTIVE.push_distance, out
+    assert push["t"] == pytest.approx(round(push["t"] / 0.04) * 0.04), push  # a period's end
     assert lift["disturbances"] == 1 and lift["disturbed_at"] == pytest.approx(push["t"])
     assert lift["secured_at"] is not None and lift["secured_at"] > push["t"], (lift, lines)
     assert lift["success"], (lift, lines)
@@ -141,6 +143,17 @@ def test_inject_disturbance_example(stack) -> None:
     out = subprocess.run([exe, "force", "0", "0", "500", "--duration", "0.1"], env=env,
                          capture_output=True, text=True, timeout=60)  # fmt: skip
     assert out.returncode == 1 and "exceeds 100 N" in out.stderr, out.stdout + out.stderr
+    # armed: answered at once, fired by the simulator (here at once: latest = 0 s); the
+    # contact state then carries it, in the world frame
+    client.reset(object="cube", seed=1)  # an episode whose lift test has not run
+    out = subprocess.run([exe, "push", "0.3", "0", "0", "--frame", "palm", "--within", "0.01",
+                          "--latest", "0"], env=env, capture_output=True, text=True,
+                         timeout=60)  # fmt: skip
+    assert out.returncode == 0 and '"armed":true' in out.stdout, out.stdout + out.stderr
+    fired = client.wait_for(lambda c: (c.get("disturbance") or {}).get("frame") == "palm"
+                            and not c["armed"], 20.0, alive)  # fmt: skip
+    assert fired is not None, client.contact
+    assert fired["disturbance"]["distance"] >= 0.0, fired
 
 
 def test_launch_file_matches_the_launcher() -> None:
@@ -162,11 +175,9 @@ def test_launch_file_matches_the_launcher() -> None:
 def test_launcher_demo_end_to_end() -> None:
     """`grasp_launch --headless --scenario demo --policy scripted`, as the README runs it (at
     the parameter file's real-time cap): the three nodes, the push, a secured re-grasp after it,
-    the lift test and its exit code. Whether the scripted grasp then holds the cube is not
-    asserted: the demo times its push from the status topic, so it lands a few ms of sim time
-    earlier or later with the machine's load (0.95-1.00 s) and the grasp after it held in some
-    full-suite runs and dropped in others; the trial runner measures the baseline's success
-    rate (README: Results), and test_grasps_the_cube_and_lifts_it[scripted] a lift."""
+    the lift test that holds, exit code 0. (The push is the simulator's, at the same control step
+    whatever the machine's load; when the launcher timed it, it landed a few ms of sim time
+    earlier or later and the scripted grasp after it sometimes dropped the cube.)"""
     cmd = [str(Path(sys.executable).parent / "grasp_launch"), "--headless", "--scenario", "demo",
            "--policy", "scripted", "--domain-id", str(DOMAINS["launcher"])]  # fmt: skip
     t0 = time.monotonic()
@@ -177,7 +188,6 @@ def test_launcher_demo_end_to_end() -> None:
     assert "[sim] " in text and "[perception] " in text and "[policy] " in text, text
     assert "timeline (sim time since the reset):" in text and "push:" in text, text
     assert "s after the push: lift test" in text, text  # a secured re-grasp after the push
-    held = "lift test: SUCCESS" in text
-    assert held or "lift test: FAILED" in text, text
-    assert out.returncode == (EXIT_OK if held else EXIT_FAILED), text
+    assert "lift test: SUCCESS" in text, text
+    assert out.returncode == EXIT_OK, text
     assert wall < 60.0, f"the demo took {wall:.1f} s"

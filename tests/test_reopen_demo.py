@@ -80,7 +80,8 @@ def test_collection_pushes_armed_episodes_once_the_hand_is_near(monkeypatch):
     cfg.objects = ("cube",)
     env = GraspVecEnv(3, cfg, seed=2)
     env.reset()
-    monkeypatch.setattr(trial, "_hand_object_distance", lambda env: np.array([0.0, 0.5, 0.0]))
+    dist = np.array([0.0, 0.5, 0.0])
+    monkeypatch.setattr(trial, "hand_object_distance", lambda sim, envs: dist[envs])
     before = env.sim.object_vel()[:, :3].copy()
     pushed = trial.reactive_push(env, np.array([True, True, False]),
                                  [np.random.default_rng(0)] * 3)  # as reopen_demo.collect calls it

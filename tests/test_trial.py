@@ -136,3 +136,25 @@ def test_reopening_lasts_until_every_finger_is_open():
     assert tr3.reopen_outer[0]
 
 
+
+
+def test_reactive_trigger_distance_is_the_key_points_to_the_object_surface():
+    """grasp_sim_node.reactive.hand_object_distance (the trial runner's and the sim node's push
+    trigger) equals brute force over the perception's key points and the mesh's vertices."""
+    from grasp_learning.config import default_config
+    from grasp_learning.env import GraspVecEnv
+    from grasp_sim_node.reactive import MAX_VERTICES, hand_object_distance
+
+    env = GraspVecEnv(2, default_config(), objects=[objects.load_object(n) for n in
+                                                    ("cube", "013_apple")], seed=4)  # fmt: skip
+    env.reset()
+    for _ in range(10):  # reach forward a little, so that the distances are of a moving hand
+        env.step(np.tile([[0.8, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]], (2, 1)))
+    got = hand_object_distance(env.sim)
+    for e in range(2):
+        v = env.sim.object_vertices_world(e)
+        step = len(v) // MAX_VERTICES + 1 if len(v) > MAX_VERTICES else 1
+        want = min(np.linalg.norm(p - q) for p in env.last.keypoints[e] for q in v[::step])
+        assert got[e] == pytest.approx(want, abs=1e-12)
+        assert hand_object_distance(env.sim, [e])[0] == got[e]
+    assert 0.0 < got.min() < 0.5

@@ -37,10 +37,9 @@ from grasp_msgs_py import hand
 from grasp_sim_node import lift
 from grasp_sim_node.grasp_state import SECURE_HOLD, SECURE_SPEED, relative_speed, secured_contacts
 from grasp_sim_node.object_spec import ObjectSpec
+from grasp_sim_node.reactive import REACTIVE_DISTANCE, REACTIVE_SPEED, hand_object_distance
 
 TASKS = ("static", "slide", "carried", "reactive", "close_fingers", "shallow_grasp")
-REACTIVE_DISTANCE = 0.02  # m, hand-object distance that triggers the reactive push
-REACTIVE_SPEED = 1.25  # m/s
 NOISE_SIGMA = 0.01  # m, Eq. 7
 REOPENED_ANGLE = 0.5  # rad: every proximal joint below it, the hand has reopened (29 deg)
 _PROX = [hand.FINGER_JOINTS.index(f"{f}_prox") for f in hand.FINGERS]
@@ -122,22 +121,11 @@ class GraspTracker:
         return float(sa - fa)
 
 
-def _hand_object_distance(env: GraspVecEnv) -> np.ndarray:
-    """True distance key points -> object surface (vertex sample), for the reactive trigger."""
-    kp = env.last.keypoints
-    out = np.empty(env.n_envs)
-    for e in range(env.n_envs):
-        v = env.sim.object_vertices_world(e)
-        if len(v) > 3000:
-            v = v[:: len(v) // 3000 + 1]
-        out[e] = np.linalg.norm(kp[e][:, None] - v[None], axis=-1).min()
-    return out
-
-
 def reactive_push(env: GraspVecEnv, armed: np.ndarray, rngs) -> np.ndarray:
     """The reactive task's push: each armed env whose hand is within REACTIVE_DISTANCE of the
     object gets REACTIVE_SPEED in a horizontal direction drawn from rngs[e]; returns those envs."""
-    pushed = np.flatnonzero(armed & (_hand_object_distance(env) < REACTIVE_DISTANCE))
+    cand = np.flatnonzero(armed)
+    pushed = cand[hand_object_distance(env.sim, cand) < REACTIVE_DISTANCE]
     for e in pushed:
         ang = rngs[e].uniform(0, 2 * np.pi)
         env.sim.push([e], np.array([[np.cos(ang), np.sin(ang), 0.0]]) * REACTIVE_SPEED)

@@ -187,15 +187,13 @@ class Event:
 @dataclass
 class StackClient:
     """A ROS node in this process that drives the stack through its services and watches
-    /grasp/contact_state, /grasp/observation and /grasp/object_info (used by the launcher's
+    /grasp/contact_state and /grasp/object_info (used by the launcher's
     scenarios and by the tests). Call `close()` when done."""
 
     domain_id: int | None = None
     name: str = "grasp_launch"
     contact: dict | None = None
     info: dict | None = None
-    min_d: float = math.inf
-    obs_count: int = 0
     events: list[Event] = field(default_factory=list)
     stats: dict = field(default_factory=dict)
 
@@ -204,11 +202,10 @@ class StackClient:
         from rcl_interfaces.srv import SetParameters
         from rclpy.context import Context
         from rclpy.executors import SingleThreadedExecutor
-        from sensor_msgs.msg import JointState
         from std_msgs.msg import String
         from std_srvs.srv import Trigger
 
-        from grasp_msgs_py import obs_layout, qos
+        from grasp_msgs_py import qos
 
         self._lock = threading.Lock()
         self._touched = False
@@ -222,19 +219,6 @@ class StackClient:
             contract.SRV_LIFT_TEST: self.node.create_client(SetParameters, contract.SRV_LIFT_TEST),
             contract.SRV_STEP: self.node.create_client(Trigger, contract.SRV_STEP),
         }
-        d_slice = obs_layout.SLICES["d"]
-
-        def on_obs(msg: Any) -> None:
-            import numpy as np
-
-            vec = np.frombuffer(msg.position, dtype=np.float64)
-            if len(vec) == obs_layout.SIZE:
-                with self._lock:
-                    self.min_d = float(vec[d_slice].min())
-                    self.obs_count += 1
-
-        self.node.create_subscription(JointState, contract.OBSERVATION, on_obs,
-                                      qos.OBSERVATION_QOS)  # fmt: skip
         self.node.create_subscription(String, services.CONTACT_STATE, self._on_contact,
                                       qos.STATE_QOS)  # fmt: skip
         self.node.create_subscription(String, services.OBJECT_INFO, self._on_info,
@@ -279,6 +263,9 @@ class StackClient:
                                         "at rest in the hand)"))  # fmt: skip
         elif same and prev.get("secured") and not doc.get("secured"):
             self.events.append(Event(t, "grasp no longer secured"))
+        if doc.get("disturbances", 0) > (prev.get("disturbances", 0) if same else 0):
+            d = doc.get("disturbance") or {}
+            self.events.append(Event(float(d.get("t", t)), _describe_disturbance(d)))
         for key, what in (("self_collision", "self-collision"), ("ground", "hand on the ground")):
             if doc.get(key) and not (same and prev.get(key)):
                 self.events.append(Event(t, what))
@@ -366,7 +353,6 @@ class StackClient:
         with self._lock:
             self.events = [Event(0.0, _describe_start(out))]
             self._touched = False
-            self.min_d = math.inf
         # the contact state of the reset instant (published before the answer) may be here
         # already: wait for it by its episode number
         if self.wait_for(lambda c: c.get("episode") == out["episode"], 30.0) is None:
@@ -374,11 +360,11 @@ class StackClient:
         return out
 
     def disturb(self, **args: Any) -> dict:
+        """Apply (or, with `within`, arm) a disturbance; the timeline notes it when
+        /grasp/contact_state reports it applied."""
         ok, out = self.request(contract.SRV_DISTURB, **args)
         if not ok:
             raise StackError(f"/grasp/disturb refused: {out}")
-        with self._lock:
-            self.events.append(Event(float(out["t"]), _describe_disturbance(out)))
         return out
 
     def lift_test(self, test: str = "lift", seed: int = 0, timeout: float = 120.0) -> dict:
@@ -444,14 +430,16 @@ def _describe_disturbance(out: dict) -> str:
 @dataclass
 class DemoOptions:
     """The demo's episode; the defaults are the trial runner's reactive task (a 1.25 m/s push
-    once the hand is within 2 cm) on a carried cube whose seed the scripted baseline handles."""
+    once the hand is within 2 cm, fired by the simulator) on a carried cube, a seed that the
+    scripted baseline and the shipped policy both recover from (not every seed is:
+    scripts/stack_push_sweep.py measures the rate)."""
 
     object: str = "cube"
     motion: str = "carried"
-    seed: int = 3
-    push_speed: float = 1.25  # m/s (trial.REACTIVE_SPEED)
+    seed: int = 2
+    push_speed: float = 1.25  # m/s (grasp_sim_node.reactive.REACTIVE_SPEED)
     push_angle: float = 90.0  # deg in the palm frame: 0 = along the approach, 90 = to finger 3
-    push_distance: float = 0.02  # m: push once the perceived hand-object distance is below
+    push_distance: float = 0.02  # m: push once the hand-object distance is below (reactive.py)
     push_after: float = 4.0  # s of sim time: push then at the latest
     episode_s: float = 8.0  # the interaction's length (as in training)
     settle_s: float = 0.5  # after a secured re-grasp, hold this long before lifting
@@ -474,16 +462,22 @@ def run_demo(client: StackClient, opt: DemoOptions, say: Callable[[str], None],
     def this_episode(c: dict) -> bool:
         return c.get("episode") == ep
 
+    # armed in the simulator, which fires it at the end of the first control period with the
+    # hand within push_distance (the trial runner's reactive trigger), whatever this client's
+    # timing; horizontal, at push_angle in the palm frame (x = the approach direction)
+    ang = math.radians(opt.push_angle)
+    client.disturb(kind="push", vector=[opt.push_speed * math.cos(ang),
+                   opt.push_speed * math.sin(ang), 0.0], frame="palm",
+                   within=opt.push_distance, latest=opt.push_after)  # fmt: skip
     c = client.wait_for(lambda c: this_episode(c) and (
-        c["t"] >= opt.push_after or client.min_d < opt.push_distance), 120.0, alive)  # fmt: skip
+        c.get("disturbance") is not None or c.get("finished")), 120.0, alive)  # fmt: skip
     if c is None:
         raise StackError("the episode does not advance (no /grasp/contact_state)")
-    # a horizontal push at push_angle in the palm frame (the palm's x axis is the approach)
-    ang = _palm_yaw(client) + math.radians(opt.push_angle)
-    vec = [opt.push_speed * math.cos(ang), opt.push_speed * math.sin(ang), 0.0]
-    out = client.disturb(kind="push", vector=vec)
+    out = c.get("disturbance")
+    if out is None:
+        raise StackError("the episode finished before the armed push fired")
     say(f"t = {out['t']:.2f} s: {_describe_disturbance(out)} (hand-object distance "
-        f"{client.min_d * 100:.1f} cm)")  # fmt: skip
+        f"{out['distance'] * 100:.1f} cm)")  # fmt: skip
     pushed_t = out["t"]
     secured = client.wait_for(
         lambda c: this_episode(c) and (
@@ -504,26 +498,6 @@ def run_demo(client: StackClient, opt: DemoOptions, say: Callable[[str], None],
     return {"info": info, "push": out, "lift": res, "wall_s": wall,
             "sim_s": res["interaction_s"] + 10.0, "success": bool(res["success"]),
             "timeline": [(e.t, e.what) for e in client.timeline()]}  # fmt: skip
-
-
-def _palm_yaw(client: StackClient) -> float:
-    """The wrist yaw now (from /joint_states), 0 if unknown."""
-    from sensor_msgs.msg import JointState
-
-    from grasp_msgs_py import qos
-
-    got: list[float] = []
-    done = threading.Event()
-
-    def cb(msg: Any) -> None:
-        if "wrist_yaw" in msg.name and not got:
-            got.append(float(msg.position[list(msg.name).index("wrist_yaw")]))
-            done.set()
-
-    sub = client.node.create_subscription(JointState, contract.JOINT_STATES, cb, qos.STATE_QOS)
-    done.wait(2.0)
-    client.node.destroy_subscription(sub)
-    return got[0] if got else 0.0
 
 
 def print_summary(summary: dict, say: Callable[[str], None]) -> None:

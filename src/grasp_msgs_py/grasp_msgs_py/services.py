@@ -22,12 +22,18 @@ A failed request changes nothing. From a full ROS install:
       "{parameters: [{name: kind, value: {type: 4, string_value: push}},
                      {name: vector, value: {type: 8, double_array_value: [0.0, 1.25, 0.0]}}]}"
 
-(or `inject_disturbance push 0 1.25 0`). /grasp/step has no arguments: std_srvs/Trigger.
+(or `inject_disturbance push 0 1.25 0`). With `within` a push is armed instead of applied: the
+answer comes at once (`armed: true`) and the simulator fires it at the end of the first control
+period whose hand is within that distance of the object (`within = 0.02`: the trial runner's
+reactive push, at the same control step), or at `latest` s of the episode; /grasp/contact_state
+then carries it as `disturbance` (its time, world vector and the distance it fired at). A reset
+or the lift test discards a push still armed. /grasp/step has no arguments: std_srvs/Trigger.
 
 Everything down to "message helpers" is pure Python (no ROS import), so it is unit-tested
 without a ROS graph; the helpers below import rcl_interfaces only when called.
 
-Units: SI (m, m/s, N, s, rad), world frame (REP 103); quaternions w, x, y, z as in MuJoCo.
+Units: SI (m, m/s, N, s, rad), world frame (REP 103) unless an argument says otherwise;
+quaternions w, x, y, z as in MuJoCo.
 """
 
 from __future__ import annotations
@@ -58,6 +64,8 @@ TELEPORT_BOX = ((-0.5, 1.0), (-0.8, 0.8), (0.0, 1.0))  # m, x, y, z of the objec
 MOTIONS = ("static", "slide", "carried")
 INITIAL_STATES = ("normal", "close_fingers", "shallow_grasp")
 DISTURB_KINDS = ("push", "force", "teleport")
+FRAMES = ("world", "palm")  # of a disturbance's vector
+MAX_WITHIN = 0.5  # m: the largest trigger distance of an armed push
 LIFT_TESTS = ("lift", "shake")
 MESH_SUFFIXES = (".stl", ".obj")  # what grasp_sim_node.objects.load_object reads
 
@@ -254,17 +262,24 @@ def clear_of_hand(x: float, y: float, radius: float, footprint: tuple[float, flo
 # --- /grasp/disturb --------------------------------------------------------------------------
 DISTURB_ARGS: tuple[Arg, ...] = (
     Arg("kind", "str", "what to do to the object", _REQUIRED, DISTURB_KINDS),
-    Arg("vector", "vector", "push: velocity change (m/s); force: force (N); world frame",
+    Arg("vector", "vector", "push: velocity change (m/s); force: force (N); in `frame`",
         lengths=(3,)),
     Arg("duration", "float", "force: how long (s); push: spread over this long (0 = at once)",
         None, None, 0.0, MAX_DURATION),
     Arg("position", "vector", "teleport: object body origin (m), world frame", lengths=(3,)),
     Arg("quat", "vector", "teleport: orientation w, x, y, z (normalised); else unchanged",
         lengths=(4,)),
+    Arg("frame", "str", "push, force: the vector's frame: world, or palm (x = the approach "
+        "direction, z up; rotated by the wrist yaw when it is applied)", None, FRAMES),
+    Arg("within", "float", "push: arm it; it fires at the end of the first control period "
+        "with the hand's key points within this distance (m) of the object (the reactive "
+        "task's trigger), not now", None, None, 0.0, MAX_WITHIN),
+    Arg("latest", "float", "push with within: fire at this episode time (s) at the latest",
+        None, None, 0.0, 60.0),
 )  # fmt: skip
 _DISTURB_USES = {
-    "push": ({"vector"}, {"duration"}),  # (required, optional)
-    "force": ({"vector", "duration"}, set()),
+    "push": ({"vector"}, {"duration", "frame", "within", "latest"}),  # (required, optional)
+    "force": ({"vector", "duration"}, {"frame"}),
     "teleport": ({"position"}, {"quat"}),
 }
 
@@ -276,6 +291,9 @@ class DisturbRequest:
     duration: float | None = None
     position: list[float] | None = None
     quat: list[float] | None = None
+    frame: str | None = None
+    within: float | None = None
+    latest: float | None = None
 
     def as_dict(self) -> dict:
         return {k: v for k, v in asdict(self).items() if v is not None}
@@ -285,7 +303,7 @@ def parse_disturb(args: Mapping[str, Any]) -> DisturbRequest:
     a = parse_args(DISTURB_ARGS, args)
     req = DisturbRequest(**a)
     required, optional = _DISTURB_USES[req.kind]
-    given = {k for k in ("vector", "duration", "position", "quat") if a[k] is not None}
+    given = {k for k, v in a.items() if k != "kind" and v is not None}
     missing = sorted(required - given)
     if missing:
         raise RequestError(f"kind={req.kind} needs {', '.join(missing)}")
@@ -297,6 +315,8 @@ def parse_disturb(args: Mapping[str, Any]) -> DisturbRequest:
         limit, unit = (MAX_PUSH, "m/s") if req.kind == "push" else (MAX_FORCE, "N")
         if norm > limit:
             raise RequestError(f"|vector| = {norm:g} {unit} exceeds {limit:g} {unit}")
+    if req.latest is not None and req.within is None:
+        raise RequestError("latest needs within (it bounds when an armed push fires)")
     if req.kind == "force" and req.duration <= 0.0:
         raise RequestError(f"duration={req.duration:g} must be > 0 for kind=force")
     if req.position is not None:

@@ -4,6 +4,7 @@
     inject_disturbance push 0 1.25 0 --duration 0.2   # the same change spread over 0.2 s
     inject_disturbance force 0 0 5 --duration 0.5     # 5 N upwards for 0.5 s
     inject_disturbance teleport 0.3 0 0 --quat 1 0 0 0
+    inject_disturbance push 0 1.25 0 --frame palm --within 0.02   # armed: the reactive task's push
 
 A short example of calling one of the stack's services from your own code. The service type is
 the standard rcl_interfaces/srv/SetParameters used as a typed argument list (why: see
@@ -24,8 +25,10 @@ from rcl_interfaces.srv import SetParameters
 from grasp_msgs_py import contract, services
 
 
-def build_request(kind: str, values: list[float], duration: float | None,
-                  quat: list[float] | None) -> SetParameters.Request:  # fmt: skip
+def build_request(kind: str, values: list[float], duration: float | None = None,
+                  quat: list[float] | None = None, frame: str | None = None,
+                  within: float | None = None,
+                  latest: float | None = None) -> SetParameters.Request:  # fmt: skip
     """The request, written out parameter by parameter to show the message itself
     (grasp_msgs_py.services.make_request(dict) does the same in one line)."""
 
@@ -48,6 +51,11 @@ def build_request(kind: str, values: list[float], duration: float | None,
         params.append(double("duration", duration))
     if quat is not None:
         params.append(doubles("quat", quat))
+    if frame is not None:
+        params.append(string("frame", frame))
+    for name, v in (("within", within), ("latest", latest)):
+        if v is not None:
+            params.append(double(name, v))
     return SetParameters.Request(parameters=params)
 
 
@@ -59,6 +67,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("z", type=float)
     ap.add_argument("--duration", type=float, default=None, help="s (force: required)")
     ap.add_argument("--quat", type=float, nargs=4, default=None, metavar=("W", "X", "Y", "Z"))
+    ap.add_argument("--frame", choices=services.FRAMES, default=None,
+                    help="the vector's frame (default world; palm: x = the approach direction)")
+    ap.add_argument("--within", type=float, default=None,
+                    help="m: arm the push; the simulator fires it once the hand is this close")
+    ap.add_argument("--latest", type=float, default=None,
+                    help="s of episode time: an armed push fires then at the latest")
     ap.add_argument("--timeout", type=float, default=10.0, help="s to wait for the service")
     args, ros_args = ap.parse_known_args(argv)
 
@@ -72,7 +86,8 @@ def main(argv: list[str] | None = None) -> int:
                   "ROS_DOMAIN_ID?)", file=sys.stderr)  # fmt: skip
             return 2
         # 2. the request: named, typed arguments
-        request = build_request(args.kind, [args.x, args.y, args.z], args.duration, args.quat)
+        request = build_request(args.kind, [args.x, args.y, args.z], args.duration, args.quat,
+                                args.frame, args.within, args.latest)
         # 3. call it and wait for the answer (spinning this node meanwhile)
         future = client.call_async(request)
         rclpy.spin_until_future_complete(node, future, timeout_sec=args.timeout)

@@ -10,11 +10,15 @@ Publishes (all on simulated time; everything of one instant carries that instant
   /grasp/camera_{1,2}/points      sensor_msgs/PointCloud2      world frame, x y z rgb
   /grasp/camera_{1,2}/camera_info sensor_msgs/CameraInfo       camera_N_optical
   /grasp/object_info              std_msgs/String JSON, latched: the episode's object and start
-  /grasp/contact_state            std_msgs/String JSON per control step: contacts, secured grasp
+  /grasp/contact_state            std_msgs/String JSON per control step: contacts, secured grasp,
+                                  the last disturbance and whether a push is armed
   ~/stats                         std_msgs/String JSON of the counters, every stats_period_s
 Subscribes: /grasp/command (sensor_msgs/JointState of normalised actions, contract.COMMAND_NAMES)
 Services: /grasp/reset, /grasp/disturb, /grasp/lift_test (rcl_interfaces/srv/SetParameters as
   typed argument lists, see grasp_msgs_py.services), /grasp/step (std_srvs/srv/Trigger).
+  A push armed through /grasp/disturb (`within`) fires at the end of the first control period
+  whose hand is within that distance of the object (grasp_sim_node.reactive, the trial runner's
+  trigger), so it lands at the same control step however the caller is timed.
 
 Timing: the physics advances in joint-state ticks (5 substeps of 2 ms at 100 Hz); a control
 period is 20 substeps (25 Hz). A command is applied at the start of a period (as in the offline
@@ -60,6 +64,7 @@ from grasp_msgs_py import actions, contract, hand, qos, services, stopping
 from grasp_msgs_py import convert as cv
 from grasp_sim_node import key_states, lift, placement
 from grasp_sim_node.grasp_state import SECURE_HOLD, SECURE_SPEED, relative_speed, secured_contacts
+from grasp_sim_node.reactive import hand_object_distance
 from grasp_sim_node.sim import GraspSim
 
 NS = 1_000_000_000
@@ -91,6 +96,8 @@ class _Episode:
     first_contact_ns: int | None = None
     disturbed_at_ns: int | None = None
     disturbances: int = 0
+    disturbance: dict | None = None  # the last one applied (as the service answers it)
+    armed: services.DisturbRequest | None = None  # a push waiting for its trigger distance
     outer_contact: bool = False
     self_collision: bool = False
     ground: bool = False
@@ -459,6 +466,8 @@ class SimNode(Node):
     def _end_period(self) -> None:
         self._periods += 1
         self.counts["periods"] += 1
+        if self.ep.armed is not None and not self.ep.finished:
+            self._fire_if_due()
         self._update_contacts(self.ctrl_sub * self.dt)
         if self._periods % self.cloud_every == 0:
             self._publish_clouds()
@@ -539,7 +548,8 @@ class SimNode(Node):
             "outer": bool(c.outer[0]), "links": int(c.links[0]),
             "secured_contacts": sc, "relative_speed": rel, "secured": ep.secured,
             "secured_at": self._rel(ep.secured_at_ns),
-            "disturbed_at": self._rel(ep.disturbed_at_ns),
+            "disturbed_at": self._rel(ep.disturbed_at_ns), "disturbances": ep.disturbances,
+            "disturbance": ep.disturbance, "armed": ep.armed is not None,
             "self_collision": bool(c.self_collision[0]), "ground": bool(c.ground[0]),
             "finished": ep.finished, "state": self._state,
         }  # fmt: skip
@@ -662,6 +672,8 @@ class SimNode(Node):
         # sim time stays monotonic: the new episode starts one period after the last frame (a
         # key start's closing motion is part of the reset, like the offline environment's)
         self.t_ns += self.ctrl_sub * self.dt_ns if self.ep.index else 0
+        if self.ep.armed is not None:
+            self.get_logger().info(f"the reset discards the armed push {self.ep.armed.as_dict()}")
         self.ep = _Episode(index=index, start_ns=self.t_ns)
         self._cmd = None
         self._finger_targets = None
@@ -690,29 +702,69 @@ class SimNode(Node):
 
     def _disturb(self, req: services.DisturbRequest, response):
         with self._cond:
-            sim = self.sim
-            mass = float(sim.obj_mass[sim.active[0]])
-            out = {**req.as_dict(), "episode": self.ep.index, "stamp": self.t_ns / NS,
-                   "t": self._ep_s(), "mass": mass}  # fmt: skip
-            if req.kind == "push":
-                dv = np.asarray(req.vector)
-                if not req.duration:
-                    sim.push([0], dv[None])
-                else:  # the same velocity change, spread over `duration` as a constant force
-                    force = mass * dv / req.duration
-                    sim.apply_force([0], force[None], req.duration)
-                    out["force"] = force.tolist()
-            elif req.kind == "force":
-                sim.apply_force([0], np.asarray(req.vector)[None], req.duration)
-            else:
-                quat = None if req.quat is None else np.asarray(req.quat)[None]
-                sim.teleport([0], np.asarray(req.position)[None], quat)
             ep = self.ep
-            ep.disturbances += 1
-            ep.disturbed_at_ns = self.t_ns
-            ep.hold_s, ep.secured, ep.secured_at_ns = 0.0, False, None
-        self.get_logger().info(f"disturbance at t = {out['t']:.2f} s: {req.as_dict()}")
+            if req.within is None:
+                out = self._apply(req)
+                self.get_logger().info(f"disturbance at t = {out['t']:.2f} s: {req.as_dict()}")
+                return services.fill_response(response, True, out)
+            if ep.finished:
+                why = f"episode {ep.index} is finished (lift test ran): nothing to arm"
+                self.get_logger().error(f"/grasp/disturb refused: {why}")
+                return services.fill_response(response, False, why)
+            if ep.armed is not None:
+                why = (f"a push is armed already ({ep.armed.as_dict()}); it fires, or a reset "
+                       "discards it")  # fmt: skip
+                self.get_logger().error(f"/grasp/disturb refused: {why}")
+                return services.fill_response(response, False, why)
+            ep.armed = req
+            out = {**req.as_dict(), "armed": True, "episode": ep.index, "stamp": self.t_ns / NS,
+                   "t": self._ep_s()}  # fmt: skip
+        self.get_logger().info(
+            f"push armed at t = {out['t']:.2f} s: fires once the hand is within "
+            f"{req.within * 100:.1f} cm of the object"
+            + (f" or at t = {req.latest:.2f} s" if req.latest is not None else ""))
         return services.fill_response(response, True, out)
+
+    def _fire_if_due(self) -> None:
+        """An armed push fires at the end of the first period within its distance (lock held)."""
+        req, t = self.ep.armed, self._ep_s()
+        d = float(hand_object_distance(self.sim, [0])[0])
+        if d >= req.within and (req.latest is None or t < req.latest - 1e-9):
+            return
+        self.ep.armed = None
+        out = self._apply(req)
+        out["distance"] = d
+        self.get_logger().info(f"armed push fired at t = {t:.2f} s, hand-object distance "
+                               f"{d * 100:.1f} cm: {out['vector']} m/s (world)")  # fmt: skip
+
+    def _apply(self, req: services.DisturbRequest) -> dict:
+        """Apply a disturbance now (lock held); returns what the service answers with, the
+        vector in the world frame."""
+        sim, ep = self.sim, self.ep
+        mass = float(sim.obj_mass[sim.active[0]])
+        out = {**req.as_dict(), "episode": ep.index, "stamp": self.t_ns / NS,
+               "t": self._ep_s(), "mass": mass}  # fmt: skip
+        vec = None if req.vector is None else np.asarray(req.vector, dtype=float)
+        if vec is not None and req.frame == "palm":  # palm x = approach direction, z up
+            vec = hand.yaw_matrix(float(sim.qpos[0, sim.wrist_qadr[3]])) @ vec
+            out["vector"] = vec.tolist()
+        if req.kind == "push":
+            if not req.duration:
+                sim.push([0], vec[None])
+            else:  # the same velocity change, spread over `duration` as a constant force
+                force = mass * vec / req.duration
+                sim.apply_force([0], force[None], req.duration)
+                out["force"] = force.tolist()
+        elif req.kind == "force":
+            sim.apply_force([0], vec[None], req.duration)
+        else:
+            quat = None if req.quat is None else np.asarray(req.quat)[None]
+            sim.teleport([0], np.asarray(req.position)[None], quat)
+        ep.disturbances += 1
+        ep.disturbed_at_ns = self.t_ns
+        ep.disturbance = out
+        ep.hold_s, ep.secured, ep.secured_at_ns = 0.0, False, None
+        return out
 
     def _lift(self, req: services.LiftRequest, response):
         with self._cond:
@@ -730,6 +782,10 @@ class SimNode(Node):
             }  # fmt: skip
             interaction = self._ep_s()
             ep.finished = True
+            if ep.armed is not None:
+                self.get_logger().warning(f"the lift test discards the armed push "
+                                          f"{ep.armed.as_dict()}")  # fmt: skip
+                ep.armed = None
             self._set_state("lift test", f"{req.test} at t = {interaction:.2f} s")
             wall = time.monotonic()
             res = lift.lift_test(sim, shake=req.test == "shake",
