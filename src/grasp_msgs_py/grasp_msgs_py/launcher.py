@@ -490,6 +490,11 @@ def run_demo(client: StackClient, opt: DemoOptions, say: Callable[[str], None],
     if secured.get("secured"):
         say(f"t = {secured['t']:.2f} s: re-grasp secured {secured['secured_at'] - pushed_t:.2f} s "
             "after the push: lift test")  # fmt: skip
+    elif secured.get("secured_at") is not None and secured["secured_at"] >= pushed_t:
+        sa = secured["secured_at"]
+        say(f"t = {secured['t']:.2f} s: re-grasp secured at {sa:.2f} s ({sa - pushed_t:.2f} s "
+            f"after the push) but not held still for {opt.settle_s:g} s since: lift test at the "
+            "interaction's end")  # fmt: skip
     else:
         say(f"t = {secured['t']:.2f} s: no secured grasp after the push within "
             f"{opt.episode_s:g} s: lift test anyway")  # fmt: skip
