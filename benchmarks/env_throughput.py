@@ -10,6 +10,11 @@ scenes go through reaching, contact and grasping. Stages are timed by wrapping t
 Physics alone: the batch state just before each of the run's `sim.step` calls is recorded, then
 each is restored (untimed) and `GraspSim.step` timed again: the same scenes, the same commands.
 
+Two workers (`--workers`, on by default for even N): the same N envs as `ParallelVecEnv`, two
+processes of N/2 envs with one MuJoCo thread each (the form training uses with `n_workers: 2`;
+the same episodes), timed over the same number of steps, policy included; compared with the
+physics alone of the one-process run.
+
     python benchmarks/env_throughput.py [--n-envs 8 16 32] [--steps 100] [--json out.json]
 """
 
@@ -23,8 +28,10 @@ from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
+from parallel_env import rate as worker_rate  # benchmarks/parallel_env.py
 
 from grasp_learning import env as envmod
+from grasp_learning.config import default_config
 from grasp_learning.env import GraspVecEnv
 from grasp_policy_node.scripted import ScriptedPolicy
 
@@ -103,8 +110,11 @@ def instrument(env: GraspVecEnv, timer: StageTimer, snapshots: list) -> Callable
     return undo
 
 
-def run(n_envs: int, steps: int, warmup: int, seed: int) -> dict:
-    env = GraspVecEnv(n_envs, seed=seed)
+def run(n_envs: int, steps: int, warmup: int, seed: int, nthread: int | None = None) -> dict:
+    cfg = default_config()
+    if nthread is not None:
+        cfg.nthread = nthread
+    env = GraspVecEnv(n_envs, cfg, seed=seed)
     policy = ScriptedPolicy(n_envs)
     obs = env.reset()
     policy.reset()
@@ -156,18 +166,29 @@ def main() -> None:
     ap.add_argument("--warmup", type=int, default=10, help="untimed vector steps first")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--json", type=Path, metavar="OUT", help="write the numbers here")
+    ap.add_argument("--no-workers", dest="workers", action="store_false",
+                    help="skip the two-worker form")
+    ap.add_argument("--nthread", type=int, default=None,
+                    help="MuJoCo threads of the one-process form (default: the config's, 2)")
     args = ap.parse_args()
     if any(n < 1 for n in args.n_envs):
         ap.error("--n-envs: each count must be >= 1")
     if args.steps < 1 or args.warmup < 0:
         ap.error("--steps must be >= 1 and --warmup >= 0")
+    if args.nthread is not None and args.nthread < 1:
+        ap.error(f"--nthread must be >= 1, got {args.nthread}")
     load0 = os.getloadavg()
     print(f"load average {' '.join(f'{x:.2f}' for x in load0)} ({os.cpu_count()} CPUs) before",
           flush=True)  # fmt: skip
     rows = []
     for n in args.n_envs:
-        rows.append(run(n, args.steps, args.warmup, args.seed))
+        rows.append(run(n, args.steps, args.warmup, args.seed, args.nthread))
         r = rows[-1]
+        if args.workers and n % 2 == 0:
+            r["workers_env_steps_per_s"] = worker_rate("two workers", n, args.steps,
+                                                       args.warmup, args.seed)  # fmt: skip
+            r["workers_ratio"] = r["workers_env_steps_per_s"] / r["physics_steps_per_s"]
+            r["workers_loadavg"] = list(os.getloadavg())
         print(f"  N={n}: {r['steps']} steps in {r['wall_s']:.1f} s, {r['resets']} resets, "
               f"load {' '.join(f'{x:.2f}' for x in r['loadavg'])}", flush=True)  # fmt: skip
 
@@ -178,6 +199,17 @@ def main() -> None:
         print(f"{r['n_envs']:3d} {r['env_steps_per_s']:11.0f} {r['env_sim_s_per_s']:8.2f} "
               f"{r['physics_steps_per_s']:15.0f} {r['physics_sim_s_per_s']:8.2f} "
               f"{r['ratio']:11.2f} {r['loadavg'][0]:10.2f}")  # fmt: skip
+    two = [r for r in rows if "workers_env_steps_per_s" in r]
+    if two:
+        print("\nTwo worker processes (ParallelVecEnv, one MuJoCo thread each), the same N envs")
+        print(f"{'N':>3s} {'env steps/s':>11s} {'sim-s/s':>8s} {'vs physics alone':>16s} "
+              f"{'vs one process':>14s} {'load 1 min':>10s}")  # fmt: skip
+        for r in two:
+            w = r["workers_env_steps_per_s"]
+            sim_s = w * r["env_sim_s_per_s"] / r["env_steps_per_s"]
+            print(f"{r['n_envs']:3d} {w:11.0f} {sim_s:8.2f} {r['workers_ratio']:16.2f}"
+                  f" {w / r['env_steps_per_s']:14.2f} "
+                  f"{r['workers_loadavg'][0]:10.2f}")  # fmt: skip
     names = list(rows[0]["stage_us_per_env_step"])
     print("\nPer-stage cost, microseconds per env step (share of env.step time)")
     print(f"{'stage':12s}" + "".join(f"{'N=' + str(r['n_envs']):>16s}" for r in rows))

@@ -17,15 +17,16 @@ import time
 import numpy as np
 
 
-def rate(kind: str, n_envs: int, steps: int, warmup: int) -> float:
+def rate(kind: str, n_envs: int, steps: int, warmup: int, seed: int = 0) -> float:
+    """Env steps/s of `steps` timed vector steps (the scripted policy's time included)."""
     from grasp_learning.config import default_config
     from grasp_learning.env import GraspVecEnv
     from grasp_learning.parallel_env import ParallelVecEnv
     from grasp_policy_node.scripted import ScriptedPolicy
 
     cfg = default_config()
-    env = GraspVecEnv(n_envs, cfg, seed=0) if kind == "one process" else \
-        ParallelVecEnv(n_envs, cfg, seed=0, n_workers=2)  # fmt: skip
+    env = GraspVecEnv(n_envs, cfg, seed=seed) if kind == "one process" else \
+        ParallelVecEnv(n_envs, cfg, seed=seed, n_workers=2)  # fmt: skip
     try:
         policy = ScriptedPolicy(n_envs, scale=cfg.action)
         obs = env.reset()

@@ -1,10 +1,12 @@
-"""What cheaper contact settings would buy: env steps/s with the hand's contact dimension cut.
+"""What cheaper physics settings would buy: env steps/s with the contacts or the solver changed.
 
 MuJoCo combines two geoms' condim by the maximum unless one has a higher `priority`, so hand
 geoms with priority 1 and condim 3 (or 4) make every hand-object contact pure sliding friction
-(or sliding + torsional) while round objects keep condim 6 against the ground. The simulation
-changes, which is why the project does not use it; this measures the gain. Each variant runs
-the scripted baseline in a `GraspVecEnv` for whole episodes; variants alternate, repeated.
+(or sliding + torsional) while round objects keep condim 6 against the ground. The solver
+variants loosen the Newton solver's tolerance (1e-8 -> 1e-6) or cap its iterations (100 -> 10).
+Each changes the simulation, which is why the project does not use them; this measures the
+gain. Each variant runs the scripted baseline in a `GraspVecEnv` for whole episodes; variants
+alternate, repeated.
 
     python benchmarks/physics_options.py [--n-envs 128] [--steps 200] [--repeats 2]
 """
@@ -14,7 +16,9 @@ from __future__ import annotations
 import argparse
 import os
 import time
+from collections.abc import Callable
 
+import mujoco
 import numpy as np
 
 from grasp_learning.env import GraspVecEnv
@@ -23,16 +27,34 @@ from grasp_sim_node import scene
 from grasp_sim_node import sim as simmod
 
 
-def run(n_envs: int, steps: int, hand_condim: int | None) -> tuple[float, float]:
+def hand_condim(condim: int) -> Callable[[mujoco.MjModel], None]:
+    def patch(m: mujoco.MjModel) -> None:
+        for g in scene.HAND_GEOMS:
+            i = m.geom(g.name).id
+            m.geom_priority[i], m.geom_condim[i] = 1, condim
+
+    return patch
+
+
+def solver(tolerance: float | None = None, iterations: int | None = None):
+    def patch(m: mujoco.MjModel) -> None:
+        if tolerance is not None:
+            m.opt.tolerance = tolerance
+        if iterations is not None:
+            m.opt.iterations = iterations
+
+    return patch
+
+
+def run(n_envs: int, steps: int, patch: Callable[[mujoco.MjModel], None] | None,
+        ) -> tuple[float, float]:  # fmt: skip
     """(env steps/s, physics us per env step) of one variant."""
     build = simmod.scene.build_model
 
     def patched(objs):
         m = build(objs)
-        if hand_condim:
-            for g in scene.HAND_GEOMS:
-                i = m.geom(g.name).id
-                m.geom_priority[i], m.geom_condim[i] = 1, hand_condim
+        if patch is not None:
+            patch(m)
         return m
 
     simmod.scene.build_model = patched
@@ -69,12 +91,14 @@ def main() -> None:
     args = ap.parse_args()
     if args.n_envs < 1 or args.steps < 1 or args.repeats < 1:
         ap.error("--n-envs, --steps and --repeats must be >= 1")
-    variants = {"default (as simulated)": None, "hand condim 3": 3, "hand condim 4": 4}
+    variants = {"default (as simulated)": None, "hand condim 3": hand_condim(3),
+                "hand condim 4": hand_condim(4), "solver tolerance 1e-6": solver(tolerance=1e-6),
+                "solver iterations 10": solver(iterations=10)}  # fmt: skip
     rows: dict[str, list[tuple[float, float]]] = {k: [] for k in variants}
     print(f"load average {os.getloadavg()[0]:.2f} ({os.cpu_count()} CPUs) before", flush=True)
     for _ in range(args.repeats):
-        for name, condim in variants.items():
-            rows[name].append(run(args.n_envs, args.steps, condim))
+        for name, patch in variants.items():
+            rows[name].append(run(args.n_envs, args.steps, patch))
             print(f"  {name}: {rows[name][-1][0]:.0f} env steps/s", flush=True)
     base = np.mean([r[0] for r in rows["default (as simulated)"]])
     print(f"\n{args.n_envs} envs, {args.steps} steps, mean of {args.repeats}")
