@@ -395,3 +395,44 @@ def test_roi_cast_equals_full_frame_around_held_mesh_objects():
     # the ROI keeps the hand where it hides the object (and nothing else: fewer points)
     assert (roi.mask & ~np.isin(roi.geom, sim.obj_vis_geom)).any()
     assert roi.mask.sum() < full.mask.sum() / 10
+
+
+def test_roi_pixels_are_exactly_those_whose_rays_enter_the_box():
+    """CameraRig.roi_rays against brute force: every pixel's centre ray tested against the
+    oriented box (slab method). The ROI holds every pixel whose ray enters the box, and beyond
+    them only pixels on the box outline's edge (the chords are widened by 1e-6 px)."""
+    from grasp_sim_node.cameras import CameraRig
+
+    rig = CameraRig()
+    rng = np.random.default_rng(7)
+    e = 24
+    center = np.column_stack([rng.uniform(0.1, 0.6, e), rng.uniform(-0.25, 0.25, e),
+                              rng.uniform(0.02, 0.2, e)])  # fmt: skip
+    q = rng.normal(size=(e, 4))
+    q /= np.linalg.norm(q, axis=1, keepdims=True)
+    w, x, y, z = q.T
+    rot = np.stack([
+        np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], -1),
+        np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], -1),
+        np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1),
+    ], axis=1)  # fmt: skip
+    hi = rng.uniform(0.02, 0.1, (e, 3))
+    lo = -rng.uniform(0.02, 0.1, (e, 3))
+    extra = 0
+    for cam in range(len(rig.cameras)):
+        env, pix = rig.roi_rays(cam, center, rot, lo, hi)
+        d = rig.dirs_world[cam]
+        for k in range(e):
+            o = (rig.origin[cam] - center[k]) @ rot[k]  # the box frame
+            v = d @ rot[k]
+            with np.errstate(divide="ignore", invalid="ignore"):
+                t1, t2 = (lo[k] - o) / v, (hi[k] - o) / v
+            t_in = np.nanmax(np.minimum(t1, t2), axis=1)
+            t_out = np.nanmin(np.maximum(t1, t2), axis=1)
+            enters = set(np.flatnonzero((t_in <= t_out) & (t_out > 0)).tolist())
+            got = pix[env == k]
+            assert len(got) == len(set(got.tolist()))
+            assert enters <= set(got.tolist()), (cam, k)
+            extra += len(set(got.tolist()) - enters)
+            assert len(enters) > 0
+    assert extra <= 10, extra  # 0 with this seed

@@ -113,9 +113,9 @@ class CameraRig:
         rot[e] (world from box): every ray that can hit the object inside it passes through
         it. A convex box in front of the camera projects to the convex hull of its corners'
         pixels, and a pixel row meets that hull in the chord between the extreme crossings of
-        the 28 segments joining the corners; the pixels of those chords (a hair wider, so float
-        rounding can only add pixels) are returned env by env, each in row-major order. A box
-        reaching behind the camera gets every pixel.
+        the box's 12 edges (the hull's sides are among them); the pixels of those chords (a
+        hair wider, so float rounding can only add pixels) are returned env by env, each in
+        row-major order. A box reaching behind the camera gets every pixel.
         """
         c = self.cameras[cam]
         local = np.where(_CORNER_SIGNS[None] == 1, hi[:, None], lo[:, None])  # (E, 8, 3)
@@ -127,8 +127,8 @@ class CameraRig:
         v1 = np.where(ok, np.ceil(uv[..., 1].max(1) + _EPS), c.height - 1).clip(0, c.height - 1)
         h = int((v1 - v0).max()) + 1
         rows = v0[:, None] + np.arange(h)  # (E, h) candidate rows
-        # each segment's crossing of each row: (E, 28, h)
-        pa, pb = uv[:, _PAIR_A], uv[:, _PAIR_B]  # (E, 28, 2)
+        # each edge's crossing of each row: (E, 12, h)
+        pa, pb = uv[:, _PAIR_A], uv[:, _PAIR_B]  # (E, 12, 2)
         va, vb = pa[..., 1:2], pb[..., 1:2]
         ua, ub = pa[..., 0:1], pb[..., 0:1]
         r = rows[:, None, :]
@@ -165,4 +165,8 @@ def row_slots(row: np.ndarray, n_rows: int) -> tuple[np.ndarray, int]:
 
 _EPS = 1e-6  # pixels: the ROI's chords are widened by this, so rounding can only add pixels
 _CORNER_SIGNS = np.array([[i, j, k] for i in (0, 1) for j in (0, 1) for k in (0, 1)])
-_PAIR_A, _PAIR_B = np.triu_indices(8, k=1)  # the 28 segments between a box's corners
+# the box's 12 edges (corners differing in one coordinate): a convex box projects to a convex
+# polygon whose boundary is made of projected edges, so their extreme crossings of a pixel row
+# bound the chord as those of all 28 corner-to-corner segments do
+_PAIR_A, _PAIR_B = (np.array(v) for v in zip(*[(a, a | bit) for bit in (1, 2, 4)
+                                                for a in range(8) if not a & bit], strict=True))
