@@ -1,16 +1,20 @@
-"""A node's main tells a requested stop (SIGINT) from a failure (grasp_msgs_py.stopping)."""
+"""A node's main tells a requested stop (SIGINT) from a failure (grasp_msgs_py.stopping), and a
+Ctrl-C once rclpy is up does not interrupt rclpy's code: rclpy's shutdown ends the spin."""
 
 from __future__ import annotations
 
 import os
 import signal
+import subprocess
+import sys
+import textwrap
 
 import pytest
 
-from grasp_msgs_py import stopping
+from grasp_msgs_py import contract, stopping
 
 
-def test_sigint_is_recorded_and_still_interrupts():
+def test_sigint_before_rclpy_is_up_is_recorded_and_interrupts():
     old = signal.getsignal(signal.SIGINT)
     try:
         stopping.watch_sigint()
@@ -21,3 +25,37 @@ def test_sigint_is_recorded_and_still_interrupts():
     finally:
         signal.signal(signal.SIGINT, old)
         stopping._requested.clear()
+
+
+def test_sigint_once_rclpy_is_up_ends_the_spin_without_an_exception_inside_it():
+    """In a child process (it owns its signals): init, spin a node with a busy timer, SIGINT
+    from a thread; the spin must end by rclpy's shutdown (ExternalShutdownException), the stop
+    be recorded, and destroy_node return."""
+    code = textwrap.dedent("""
+        import os, signal, threading
+        import rclpy
+        from rclpy.executors import ExternalShutdownException
+        from grasp_msgs_py import stopping
+        stopping.init(None)
+        node = rclpy.create_node("stopping_test")
+        node.create_timer(0.001, lambda: sum(range(1000)))
+        threading.Timer(0.5, lambda: os.kill(os.getpid(), signal.SIGINT)).start()
+        try:
+            rclpy.spin(node)
+            print("returned")
+        except ExternalShutdownException:
+            print("external shutdown")
+        except KeyboardInterrupt:
+            print("keyboard interrupt")
+        print("requested", stopping.requested())
+        node.destroy_node()
+        rclpy.try_shutdown()
+        print("destroyed")
+    """)
+    env = contract.ros_env(88)
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
+                         timeout=60)  # fmt: skip
+    assert out.returncode == 0, out.stdout + out.stderr
+    lines = out.stdout.split()
+    assert "keyboard" not in lines and "requested True" in out.stdout, out.stdout
+    assert out.stdout.strip().endswith("destroyed"), out.stdout

@@ -1,10 +1,15 @@
-"""Telling a requested stop from a failure in a node's `main`.
+"""Stopping a node on Ctrl-C without interrupting rclpy in the middle of its own code.
 
-Ctrl-C (SIGINT, also what `grasp_launch` and the tests send first) raises KeyboardInterrupt in
-the main thread wherever it is; inside rclpy's pybind11 code it can come out of `rclpy.spin` as a
-RuntimeError instead ("Unable to convert call argument '0' to Python object"), before the
-context is shut down. `watch_sigint()` records the signal, so `main` exits 0 on that, and 1 on
-a real failure.
+rclpy's SIGINT handler shuts the context down, which ends `rclpy.spin` with an
+ExternalShutdownException, and then chains to the Python handler installed before it. Python's
+default one raises KeyboardInterrupt in the main thread wherever it is: inside rclpy's pybind11
+code that came out of `rclpy.spin` as a RuntimeError ("Unable to convert call argument '0' to
+Python object"), and it could leave the node marked in use, so that `destroy_node` waited for
+ever (`destroy_when_not_in_use`; perception_node, SIGKILLed at a test's teardown in about 1 of
+8 runs). `init()` installs a handler that records the stop and raises KeyboardInterrupt only
+while rclpy is not up yet (start-up, when nothing else would stop the process); once it is,
+rclpy's own shutdown ends the spin. `requested()` tells a main that a stop was asked for, so it
+exits 0 on that and 1 on a real failure.
 """
 
 from __future__ import annotations
@@ -13,17 +18,28 @@ import signal
 import threading
 
 _requested = threading.Event()
+_rclpy_up = threading.Event()  # rclpy.init has run: its SIGINT handler stops the spin
 
 
 def watch_sigint() -> None:
-    """Record SIGINT, then raise KeyboardInterrupt as Python's default handler does. Call before
-    `rclpy.init`: rclpy's own handler chains to the one installed before it."""
+    """Record SIGINT; raise KeyboardInterrupt for it until `init` has brought rclpy up. Call
+    before `rclpy.init`: rclpy's own handler chains to the one installed before it."""
 
     def handler(signum, frame):
         _requested.set()
-        raise KeyboardInterrupt
+        if not _rclpy_up.is_set():
+            raise KeyboardInterrupt
 
     signal.signal(signal.SIGINT, handler)
+
+
+def init(args: list[str] | None = None) -> None:
+    """`rclpy.init(args=args)` with SIGINT watched (see the module docstring)."""
+    import rclpy
+
+    watch_sigint()
+    rclpy.init(args=args)
+    _rclpy_up.set()
 
 
 def requested() -> bool:

@@ -318,8 +318,7 @@ class PerceptionNode(Node):
 
 
 def main(args: list[str] | None = None) -> int:
-    stopping.watch_sigint()
-    rclpy.init(args=args)
+    stopping.init(args)
     node = None
     rc = 0
     try:

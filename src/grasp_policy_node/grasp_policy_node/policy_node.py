@@ -296,8 +296,7 @@ class PolicyNode(Node):
 
 
 def main(args: list[str] | None = None) -> int:
-    stopping.watch_sigint()
-    rclpy.init(args=args)
+    stopping.init(args)
     node = None
     rc = 0
     try:

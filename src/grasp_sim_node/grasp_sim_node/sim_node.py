@@ -852,8 +852,7 @@ class SimNode(Node):
 
 
 def main(args: list[str] | None = None) -> int:
-    stopping.watch_sigint()
-    rclpy.init(args=args)
+    stopping.init(args)
     node = None
     rc = 0
     try:
