@@ -258,7 +258,13 @@ def run_bare(domain: int, seconds: float, points: int) -> np.ndarray:
         for p in procs:
             p.terminate()
         for p in procs:
-            p.wait(timeout=10)
+            try:
+                p.wait(timeout=10)
+            except subprocess.TimeoutExpired:  # rclpy's shutdown can hang: the numbers are in
+                print(f"a bare relay did not stop within 10 s of SIGTERM: killed ({p.args[-3]})",
+                      file=sys.stderr)  # fmt: skip
+                p.kill()
+                p.wait()
 
 
 def main() -> int:

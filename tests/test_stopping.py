@@ -14,14 +14,16 @@ import pytest
 from grasp_msgs_py import contract, stopping
 
 
-def test_sigint_before_rclpy_is_up_is_recorded_and_interrupts():
+def test_sigint_before_rclpy_is_up_is_recorded_and_interrupts(monkeypatch):
+    armed = []  # the deadline's forced exit would end this test process: recorded instead
+    monkeypatch.setattr(stopping, "_arm_deadline", lambda: armed.append(1))
     old = signal.getsignal(signal.SIGINT)
     try:
         stopping.watch_sigint()
         assert not stopping._requested.is_set()
         with pytest.raises(KeyboardInterrupt):
             os.kill(os.getpid(), signal.SIGINT)
-        assert stopping.requested()
+        assert stopping.requested() and armed == [1]
     finally:
         signal.signal(signal.SIGINT, old)
         stopping._requested.clear()
@@ -59,3 +61,24 @@ def test_sigint_once_rclpy_is_up_ends_the_spin_without_an_exception_inside_it():
     lines = out.stdout.split()
     assert "keyboard" not in lines and "requested True" in out.stdout, out.stdout
     assert out.stdout.strip().endswith("destroyed"), out.stdout
+
+
+def test_a_shutdown_that_hangs_after_a_stop_request_ends_within_the_deadline():
+    """A main that never returns after SIGINT (as rclpy's shutdown sometimes does) still exits,
+    0, about STOP_DEADLINE_S later, saying why on stderr."""
+    code = textwrap.dedent("""
+        import os, signal, threading, time
+        import rclpy
+        from grasp_msgs_py import stopping
+        stopping.init(None)
+        threading.Timer(0.3, lambda: os.kill(os.getpid(), signal.SIGINT)).start()
+        while True:  # a shutdown that never finishes
+            time.sleep(0.05)
+    """)
+    t0 = __import__("time").monotonic()
+    out = subprocess.run([sys.executable, "-c", code], env=contract.ros_env(88),
+                         capture_output=True, text=True, timeout=60)  # fmt: skip
+    took = __import__("time").monotonic() - t0
+    assert out.returncode == 0, out.stdout + out.stderr
+    assert "shutdown did not finish within 3 s" in out.stderr, out.stderr
+    assert took < 30, took

@@ -10,13 +10,21 @@ ever (`destroy_when_not_in_use`; perception_node, SIGKILLed at a test's teardown
 while rclpy is not up yet (start-up, when nothing else would stop the process); once it is,
 rclpy's own shutdown ends the spin. `requested()` tells a main that a stop was asked for, so it
 exits 0 on that and 1 on a real failure.
+
+rclpy's shutdown itself can still hang now and then (a spin that a signal does not wake, a
+destroy that waits for a use that never ends: seen in a bare relay of the latency benchmark), so
+a stop request also arms a deadline: a process still alive STOP_DEADLINE_S after it says so on
+stderr and exits 0 (it was asked to stop), instead of waiting for a SIGKILL.
 """
 
 from __future__ import annotations
 
+import os
 import signal
+import sys
 import threading
 
+STOP_DEADLINE_S = 3.0  # s from a stop request to a forced exit (grasp_launch waits 5 s)
 _requested = threading.Event()
 _rclpy_up = threading.Event()  # rclpy.init has run: its SIGINT handler stops the spin
 
@@ -26,11 +34,25 @@ def watch_sigint() -> None:
     before `rclpy.init`: rclpy's own handler chains to the one installed before it."""
 
     def handler(signum, frame):
+        first = not _requested.is_set()
         _requested.set()
+        if first:
+            _arm_deadline()
         if not _rclpy_up.is_set():
             raise KeyboardInterrupt
 
     signal.signal(signal.SIGINT, handler)
+
+
+def _arm_deadline() -> None:
+    def force_exit() -> None:
+        print(f"{os.path.basename(sys.argv[0])}: shutdown did not finish within "
+              f"{STOP_DEADLINE_S:g} s of the stop request; exiting", file=sys.stderr, flush=True)
+        os._exit(0)
+
+    timer = threading.Timer(STOP_DEADLINE_S, force_exit)
+    timer.daemon = True
+    timer.start()
 
 
 def init(args: list[str] | None = None) -> None:
