@@ -82,3 +82,8 @@ def test_a_shutdown_that_hangs_after_a_stop_request_ends_within_the_deadline():
     assert out.returncode == 0, out.stdout + out.stderr
     assert "shutdown did not finish within 3 s" in out.stderr, out.stderr
     assert took < 30, took
+    # with its stderr gone (a parent that died first), the message fails but the exit does not
+    p = subprocess.Popen([sys.executable, "-c", code], env=contract.ros_env(88),
+                         stderr=subprocess.PIPE)  # fmt: skip
+    p.stderr.close()
+    assert p.wait(timeout=60) == 0
