@@ -161,10 +161,17 @@ def test_default_config_is_the_paper_reward_with_extras_off():
         EnvConfig.from_dict({"episode_secs": 8})
 
 
-def test_r3_box_prefilter_equals_the_hull_test_on_every_point():
-    """Skipping points outside the key points' box changes no fraction (random hands)."""
+def _qhull_fraction(kp: np.ndarray, dense: np.ndarray, mask: np.ndarray) -> float:
+    """The reference: Qhull's hull (joggled) and every seen point tested against its facets."""
     from scipy.spatial import ConvexHull
 
+    eq = ConvexHull(kp, qhull_options="QJ").equations
+    inside = (dense[mask] @ eq[:, :3].T + eq[:, 3] <= reward.HULL_TOL).all(1)
+    return inside.sum() / mask.sum()
+
+
+def test_r3_equals_qhull_on_random_hands_and_clouds():
+    """The batched brute-force hull gives Qhull's fraction (random point sets)."""
     rng = np.random.default_rng(3)
     kp = rng.normal(0.0, 0.03, (40, 16, 3)) + rng.normal(0.0, 0.05, (40, 1, 3))
     kp[::2, :, 0] += 0.3  # every other hand away from the object
@@ -172,7 +179,34 @@ def test_r3_box_prefilter_equals_the_hull_test_on_every_point():
     mask = rng.uniform(size=(40, 200)) < 0.8
     got = reward.enclosed_fraction(kp, dense, mask)
     for e in range(40):
-        eq = ConvexHull(kp[e], qhull_options="QJ").equations
-        inside = (dense[e][mask[e]] @ eq[:, :3].T + eq[:, 3] <= 1e-9).all(1)
-        assert got[e] == pytest.approx(inside.mean(), abs=1e-12)
+        assert got[e] == pytest.approx(_qhull_fraction(kp[e], dense[e], mask[e]), abs=1e-12)
     assert (got > 0).sum() > 5 and (got == 0).sum() > 5  # both cases occur
+
+
+def test_r3_equals_qhull_on_the_hands_key_points():
+    """Real key-point sets (coplanar palm points, fingers at random angles) around clouds
+    that fill the hand: the same fractions as Qhull's hull."""
+    from grasp_msgs_py import hand
+
+    rng = np.random.default_rng(5)
+    n = 30
+    lo, hi = np.array([hand.JOINT_RANGES[j] for j in hand.FINGER_JOINTS]).T
+    q = rng.uniform(lo, hi, (n, len(lo)))
+    kp, _ = hand.keypoints_palm(q)  # (n, 16, 3) palm frame
+    centre = kp.mean(1, keepdims=True)
+    dense = centre + rng.normal(0.0, 0.03, (n, 300, 3))
+    mask = rng.uniform(size=(n, 300)) < 0.9
+    got = reward.enclosed_fraction(kp, dense, mask)
+    for e in range(n):
+        assert got[e] == pytest.approx(_qhull_fraction(kp[e], dense[e], mask[e]), abs=1e-12)
+    assert (got > 0.05).sum() > n // 2
+
+
+def test_r3_is_zero_for_coplanar_key_points():
+    """A flat hand holds no volume: points in its plane are not enclosed."""
+    rng = np.random.default_rng(0)
+    kp = np.zeros((1, 16, 3))
+    kp[0, :, :2] = rng.uniform(-0.05, 0.05, (16, 2))
+    dense = np.zeros((1, 50, 3))
+    dense[0, :, :2] = rng.uniform(-0.01, 0.01, (50, 2))
+    assert reward.enclosed_fraction(kp, dense, np.ones((1, 50), bool))[0] == 0.0

@@ -397,6 +397,30 @@ def test_roi_cast_equals_full_frame_around_held_mesh_objects():
     assert roi.mask.sum() < full.mask.sum() / 10
 
 
+def test_occlusion_groups_change_no_pixel(monkeypatch):
+    """Envs of different ray counts cast in several MuJoCo calls give the one call's clouds."""
+    from grasp_sim_node import key_states
+    from grasp_sim_node import sim as simmod
+
+    names = ["cube", "005_tomato_soup_can", "006_mustard_bottle", "013_apple"]
+    specs = [objects.load_object(n) for n in names]
+    sim = GraspSim(specs, n_envs=9)
+    rng = np.random.default_rng(4)
+    for e in range(9):
+        ks = key_states.shallow_grasp(rng, specs[e % 4])
+        key_states.reset_to(sim, e, e % 4, ks)
+    fields = ("xyz", "rgb", "mask", "geom", "camera", "pixel", "depth")
+    for ids in (None, np.array([0, 2, 3, 5, 8])):
+        monkeypatch.setattr(simmod, "OCCLUSION_GROUPS", 4)
+        grouped = sim.cast(env_ids=ids)
+        monkeypatch.setattr(simmod, "OCCLUSION_GROUPS", 1)
+        one = sim.cast(env_ids=ids)
+        assert len(np.unique(grouped.mask.sum(1))) > 3  # the groups differ in width
+        for f in fields:
+            np.testing.assert_array_equal(getattr(grouped, f), getattr(one, f), err_msg=f)
+        assert (grouped.mask & ~np.isin(grouped.geom, sim.obj_vis_geom)).any()  # hand hides
+
+
 def test_roi_pixels_are_exactly_those_whose_rays_enter_the_box():
     """CameraRig.roi_rays against brute force: every pixel's centre ray tested against the
     oriented box (slab method). The ROI holds every pixel whose ray enters the box, and beyond

@@ -6,8 +6,8 @@ term off, as the ablation needs). Choices where the paper is silent, written dow
   object ("during the physical contact and grasp of the object"); otherwise closing on air
   earns it. Only closing torque counts (tau clipped at 0). The spread motor does not grasp and
   is left out. qdot is the motor joint velocity.
-- r3 uses the convex hull of the 16 key points ('QJ' joggles coplanar sets, e.g. an open hand)
-  and counts the dense (segmented) object points inside it; 0 when no object point is seen.
+- r3 uses the convex hull of the 16 key points and counts the dense (segmented) object points
+  inside it (1 nm tolerance); 0 when no object point is seen or the key points are coplanar.
 - r5 uses the object's linear velocity (m/s) in the world; in a training lift phase, minus the
   wrist's commanded lift rate (a carried object is at rest relative to the hand).
 """
@@ -15,9 +15,10 @@ term off, as the ablation needs). Choices where the paper is silent, written dow
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cache
+from itertools import combinations
 
 import numpy as np
-from scipy.spatial import ConvexHull, QhullError
 
 from grasp_msgs_py import hand
 from grasp_sim_node.grasp_state import SECURE_SPEED
@@ -73,27 +74,67 @@ def carried(hand_rise: np.ndarray | None, object_rise: np.ndarray | None) -> np.
 
 
 HULL_BOX_MARGIN = 1e-3  # m: points farther outside the key points' box are outside the hull
+HULL_TOL = 1e-9  # m: a point this close outside a hull face counts as inside (as on it)
+_MIN_AREA2 = 1e-12  # m^2: twice the area below which a key-point triple spans no plane
+
+
+@cache
+def _triples(k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Every triple i < j < l of k points, as three index arrays."""
+    return tuple(np.array(list(combinations(range(k), 3))).T)
 
 
 def enclosed_fraction(keypoints: np.ndarray, dense: np.ndarray, mask: np.ndarray) -> np.ndarray:
     """r3: fraction of each env's object points inside the convex hull of its key points.
 
-    Only the points inside the key points' bounding box (1 mm wider) can be inside the hull,
-    so the hull is built only for the envs that have such points (the hand near the object).
+    The hull's faces are found for all envs at once, by brute force, instead of one Qhull call
+    per env (80 us each, most of the reward's time): a plane through three key points bounds
+    the hull iff every key point lies on one side of it, and a point is inside the hull iff it
+    is inside every such plane (coplanar key points give several planes of one face, which
+    changes nothing). With 16 key points that is 560 planes, (E, 16, 560) products. Key points
+    all in one plane (no volume) enclose nothing. Only the points inside the key points'
+    bounding box (1 mm wider) can be inside, so only envs with such points are tested.
     """
     out = np.zeros(len(keypoints))
     lo = keypoints.min(1, keepdims=True) - HULL_BOX_MARGIN
     hi = keypoints.max(1, keepdims=True) + HULL_BOX_MARGIN
-    cand = mask & ((dense >= lo) & (dense <= hi)).all(-1)  # (E, M)
-    for e in np.flatnonzero(cand.any(1)):
-        try:
-            hull = ConvexHull(keypoints[e], qhull_options="QJ")
-        except QhullError:
-            continue
-        pts = dense[e][cand[e]]
-        eq = hull.equations  # outward normals: inside iff n . p + c <= 0 for every facet
-        inside = (pts @ eq[:, :3].T + eq[:, 3] <= 1e-9).all(1)
-        out[e] = inside.sum() / mask[e].sum()
+    box = (dense >= lo) & (dense <= hi)
+    cand = mask & box[..., 0] & box[..., 1] & box[..., 2]  # (E, M)
+    count = cand.sum(1)
+    envs = np.flatnonzero(count)
+    if len(envs) == 0:
+        return out
+    p = keypoints[envs]  # (e, K, 3)
+    pt = np.ascontiguousarray(p.transpose(0, 2, 1))  # (e, 3, K)
+    i, j, k = _triples(p.shape[1])
+    a = pt.take(i, 2)
+    u, v = pt.take(j, 2) - a, pt.take(k, 2) - a  # (e, 3, T)
+    n = np.stack([u[:, 1] * v[:, 2] - u[:, 2] * v[:, 1], u[:, 2] * v[:, 0] - u[:, 0] * v[:, 2],
+                  u[:, 0] * v[:, 1] - u[:, 1] * v[:, 0]], axis=1)  # fmt: skip
+    size = np.sqrt((n * n).sum(1))  # (e, T): |n|, twice the triangle's area
+    off = (n * a).sum(1)  # the triple's plane: n . x = off
+    tol = HULL_TOL * size
+    q = p @ n  # (e, K, T): n . x of every key point
+    spans = size > _MIN_AREA2
+    below = spans & (q.max(1) <= off + tol)  # every key point on the -n side: n points out
+    above = spans & (q.min(1) >= off - tol)  # every key point on the +n side: -n points out
+    flat = (below & above).any(1)  # all key points in one plane
+    face = below | above
+    sign = np.where(below, 1.0, -1.0)
+    n_face = int(face.sum(1).max())
+    order = np.argsort(~face, axis=1, kind="stable")[:, :n_face]  # each env's faces first
+    real = np.take_along_axis(face, order, 1)
+    sgn = np.take_along_axis(sign, order, 1) * real
+    normal = np.take_along_axis(n, order[:, None], 2) * sgn[:, None]  # (e, 3, F) outward
+    # inside iff normal . x <= bound on every face; padding faces (0, 1) hold everywhere
+    bound = np.where(real, np.take_along_axis(off, order, 1) * sgn
+                     + np.take_along_axis(tol, order, 1), 1.0)  # fmt: skip
+    c = cand[envs]
+    m = int(count[envs].max())
+    first = np.argsort(~c, axis=1, kind="stable")[:, :m]  # each env's candidates first
+    pts = np.take_along_axis(dense[envs], first[..., None], 1)  # (e, m, 3)
+    inside = ((pts @ normal) <= bound[:, None]).all(-1) & np.take_along_axis(c, first, 1)
+    out[envs] = np.where(flat, 0.0, inside.sum(1) / mask[envs].sum(1))
     return out
 
 

@@ -22,6 +22,7 @@ from grasp_sim_node.object_spec import ObjectSpec
 RAY_GROUPS = np.array([1, 0, 0, 0, 0, 0], dtype=np.uint8)  # MuJoCo casts ground/hand (group 0)
 GRAVITY = 9.81
 SKY = np.array([0.0, 0.0, 1.0])  # direction of the padding rays of an ROI cast (never used)
+OCCLUSION_GROUPS = 4  # MuJoCo occlusion calls per ROI cast (envs grouped by ray count)
 SENSORS_OFF = int(mujoco.mjtDisableBit.mjDSBL_SENSOR)
 
 
@@ -130,6 +131,8 @@ class GraspSim:
         if any(len(v) != 1 for v in vis):
             raise ValueError("each object body needs exactly one visual geom (group 1)")
         self.obj_vis_geom = np.array([v[0] for v in vis])
+        self.obj_bound = (np.array([o.bound_lo for o in objects]),
+                          np.array([o.bound_hi for o in objects]))  # fmt: skip
         self.object_rays = ObjectRays(m, list(self.obj_vis_geom), nthreads=self.cfg.nthread)
         self.geom_rgb = np.clip(np.round(m.geom_rgba[:, :3] * 255), 0, 255).astype(np.uint8)
         self.obj_rgb = np.array([np.round(np.asarray(o.rgba[:3]) * 255) for o in objects], np.uint8)
@@ -432,9 +435,15 @@ class GraspSim:
             mask = geom >= 0
             org = rig.origins[cam]
             vec = rig.dirs_all[rig.first_ray[cam] + pix]
+            depth = np.where(mask, dist, np.nan)
+            geom = np.where(mask, geom, -1)
+            xyz = org + vec * depth[..., None]
+            xyz[~mask] = 0.0
+            rgb = self.geom_rgb[np.maximum(geom, 0)]
+            rgb[~mask] = 0
         else:
-            lo = np.array([self.objects[i].bound_lo for i in self.active[ids]])
-            hi = np.array([self.objects[i].bound_hi for i in self.active[ids]])
+            act = self.active[ids]
+            lo, hi = self.obj_bound[0][act], self.obj_bound[1][act]
             parts = [rig.roi_rays(c, pos, rot, lo, hi) for c in range(len(rig.cameras))]
             row = np.concatenate([p[0] for p in parts])
             cam = np.concatenate([np.full(len(p[0]), c) for c, p in enumerate(parts)])
@@ -442,37 +451,72 @@ class GraspSim:
             order = np.argsort(row, kind="stable")  # env by env, then camera, then pixel
             row, cam, pix = row[order], cam[order], pix[order]
             ray = rig.first_ray[cam] + pix
-            obj = self.active[ids[row]]
+            obj = act[row]
             t = self._object_hits(pos, rot, row, cam, ray, obj)
-            on = np.isfinite(t)
-            row, cam, pix, t, obj = row[on], cam[on], pix[on], t[on], obj[on]
-            vec = rig.dirs_all[ray[on]]
-            # the hand and the ground on those rays, packed per env: the returned layout
+            on = np.flatnonzero(np.isfinite(t))
+            row, cam, pix, t, obj, ray = row[on], cam[on], pix[on], t[on], obj[on], ray[on]
+            vec = rig.dirs_all[ray]
+            # the hand and the ground on those rays: hidden where MuJoCo hits first
             slot, n = row_slots(row, k)
-            mask = np.zeros((k, n), bool)
-            mask[row, slot] = True
-            camera = np.full((k, n), -1)
-            camera[row, slot] = cam
-            pixel = np.full((k, n), -1)
-            pixel[row, slot] = pix
-            org = rig.origins[np.maximum(camera, 0)]
-            v = np.broadcast_to(SKY, (k, n, 3)).copy()
-            v[row, slot] = vec
-            vec = v
-            dist, geom = self.batch.ray(org, vec, geomgroup=RAY_GROUPS,
-                                        ids=None if env_ids is None else ids)  # fmt: skip
-            d_occ, g_occ = dist[row, slot], geom[row, slot]
+            d_occ, g_occ = self._occluders(ids, row, slot, cam, vec)
             hidden = (g_occ >= 0) & (d_occ <= t)  # ties go to MuJoCo, as in _cast_full
-            dist[row, slot] = np.where(hidden, d_occ, t)
-            geom[row, slot] = np.where(hidden, g_occ, self.obj_vis_geom[obj])
-        depth = np.where(mask, dist, np.nan)
-        geom = np.where(mask, geom, -1)
-        xyz = org + vec * depth[..., None]
-        xyz[~mask] = 0.0
-        rgb = self.geom_rgb[np.maximum(geom, 0)]
-        rgb[~mask] = 0
+            dist = np.where(hidden, d_occ, t)
+            hit_geom = np.where(hidden, g_occ, self.obj_vis_geom[obj])
+            # the returned layout: each env's hits packed to the front of its row
+            flat = row * n + slot
+            mask = np.zeros(k * n, bool)
+            mask[flat] = True
+            camera = np.full(k * n, -1)
+            camera[flat] = cam
+            pixel = np.full(k * n, -1)
+            pixel[flat] = pix
+            depth = np.full(k * n, np.nan)
+            depth[flat] = dist
+            geom = np.full(k * n, -1)
+            geom[flat] = hit_geom
+            xyz = np.zeros((k * n, 3))
+            xyz[flat] = rig.origins[cam] + vec * dist[:, None]
+            rgb = np.zeros((k * n, 3), np.uint8)
+            rgb[flat] = self.geom_rgb[hit_geom]
+            mask, camera, pixel, depth, geom = (a.reshape(k, n) for a in (mask, camera, pixel,
+                                                                          depth, geom))
+            xyz, rgb = xyz.reshape(k, n, 3), rgb.reshape(k, n, 3)
         return Clouds(xyz=xyz, rgb=rgb, mask=mask, geom=geom, camera=camera, pixel=pixel,
                       depth=depth)  # fmt: skip
+
+    def _occluders(
+        self, ids: np.ndarray, row: np.ndarray, slot: np.ndarray, cam: np.ndarray,
+        vec: np.ndarray,
+    ) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
+        """MuJoCo's first hit (distance, geom; -1, -1 for none) of the hand and the ground on
+        each ray: camera cam[i] along vec[i] in env ids[row[i]], rays packed per env (slot).
+
+        `Batch.ray` takes a padded (envs, rays) block and a padding ray costs about half a
+        real one, so envs go in OCCLUSION_GROUPS calls of similar ray counts (the same hits).
+        """
+        count = np.bincount(row, minlength=len(ids))
+        d_occ, g_occ = np.empty(len(row)), np.empty(len(row), np.int64)
+        local_of = np.zeros(len(ids), np.int64)
+        by_count = np.argsort(count, kind="stable")
+        for group in np.array_split(by_count, min(OCCLUSION_GROUPS, len(ids))):
+            group = np.sort(group)  # Batch.ray wants its ids sorted
+            width = int(count[group].max())
+            if width == 0:
+                continue
+            local_of[group] = np.arange(len(group))
+            member = np.zeros(len(ids), bool)
+            member[group] = True
+            sel = np.flatnonzero(member[row])
+            flat = local_of[row[sel]] * width + slot[sel]
+            shape = (len(group), width, 3)
+            org = np.zeros(shape)
+            org.reshape(-1, 3)[flat] = self.rig.origins[cam[sel]]
+            v = np.broadcast_to(SKY, shape).copy()
+            v.reshape(-1, 3)[flat] = vec[sel]
+            dist, geom = self.batch.ray(org, v, geomgroup=RAY_GROUPS, ids=ids[group])
+            d_occ[sel] = dist.reshape(-1)[flat]
+            g_occ[sel] = geom.reshape(-1)[flat]
+        return d_occ, g_occ
 
     def _cast_full(
         self, ids: np.ndarray, cams: list[int], obj_pos: np.ndarray, obj_rot: np.ndarray,
