@@ -23,6 +23,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import platform
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -36,6 +37,18 @@ from grasp_learning.env import GraspVecEnv
 from grasp_policy_node.scripted import ScriptedPolicy
 
 STAGES = ("physics", "cast", "contacts", "perception", "reward", "reset")
+
+
+def cpu_model() -> str:
+    """The CPU's model name: runs on different machines of one kind differ by more than an hour's
+    drift (floating-point results too), so every run says which it was."""
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or "unknown"
 
 
 class StageTimer:
@@ -178,8 +191,9 @@ def main() -> None:
     if args.nthread is not None and args.nthread < 1:
         ap.error(f"--nthread must be >= 1, got {args.nthread}")
     load0 = os.getloadavg()
-    print(f"load average {' '.join(f'{x:.2f}' for x in load0)} ({os.cpu_count()} CPUs) before",
-          flush=True)  # fmt: skip
+    cpu = cpu_model()
+    print(f"load average {' '.join(f'{x:.2f}' for x in load0)} ({os.cpu_count()} CPUs: {cpu}) "
+          "before", flush=True)  # fmt: skip
     rows = []
     for n in args.n_envs:
         rows.append(run(n, args.steps, args.warmup, args.seed, args.nthread))
@@ -225,7 +239,7 @@ def main() -> None:
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         out = {"load_before": list(load0), "load_after": list(load1), "cpus": os.cpu_count(),
-               "runs": rows}  # fmt: skip
+               "cpu_model": cpu, "runs": rows}  # fmt: skip
         args.json.write_text(json.dumps(out, indent=2) + "\n")
         print(f"wrote {args.json}")
 

@@ -64,7 +64,7 @@ class ObjectRays:
         if len(obj) == 0:
             return t
         rays = np.concatenate([origin, dirs], axis=1, dtype=np.float32)
-        for i in np.unique(obj):  # one Embree call per object in view
+        for i in np.flatnonzero(np.bincount(obj, minlength=len(self.scenes))):  # one call each
             sel = np.flatnonzero(obj == i)
             hit = self.scenes[i].cast_rays(o3d.core.Tensor(rays[sel]), nthreads=self.nthreads)
             t[sel] = hit["t_hit"].numpy()
