@@ -81,20 +81,14 @@ class StageTimer:
 
 
 def snapshot(sim) -> dict:
-    """Everything `GraspSim.step` reads: the batch state and the per-env object switches."""
-    out = {"state": sim.batch.state.copy(), "active": sim.active.copy()}
-    for name in ("gravcomp", "contype", "conaffinity"):
-        if hasattr(sim, name):
-            out[name] = getattr(sim, name).copy()
-    return out
+    """Everything `GraspSim.step` reads: the batch state and each env's object (its model)."""
+    return {"state": sim.batch.state.copy(), "active": sim.active.copy()}
 
 
 def restore(sim, snap: dict) -> None:
     sim.batch.state[:] = snap["state"]
     sim.active[:] = snap["active"]
-    for name in ("gravcomp", "contype", "conaffinity"):
-        if name in snap:
-            getattr(sim, name)[:] = snap[name]
+    sim.use_models()
 
 
 def instrument(env: GraspVecEnv, timer: StageTimer, snapshots: list) -> Callable[[], None]:

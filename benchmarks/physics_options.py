@@ -49,19 +49,19 @@ def solver(tolerance: float | None = None, iterations: int | None = None):
 def run(n_envs: int, steps: int, patch: Callable[[mujoco.MjModel], None] | None,
         ) -> tuple[float, float]:  # fmt: skip
     """(env steps/s, physics us per env step) of one variant."""
-    build = simmod.scene.build_model
+    build = simmod.scene.build_models
 
     def patched(objs):
-        m = build(objs)
-        if patch is not None:
+        models = build(objs)
+        for m in models if patch is not None else ():
             patch(m)
-        return m
+        return models
 
-    simmod.scene.build_model = patched
+    simmod.scene.build_models = patched
     try:
         env = GraspVecEnv(n_envs, seed=0)
     finally:
-        simmod.scene.build_model = build
+        simmod.scene.build_models = build
     policy = ScriptedPolicy(n_envs)
     obs = env.reset()
     policy.reset()

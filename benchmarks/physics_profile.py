@@ -1,18 +1,16 @@
 """Where one 500 Hz physics substep's time goes, per training object, reaching vs grasping.
 
 The scripted baseline drives one simulation per training object; at two moments (a reaching
-step and a grasping step) each simulation's state is copied into a single `MjData` whose model
-carries that simulation's parking switches, and `mj_step` runs `--substeps` times from it with
+step and a grasping step) each simulation's state is copied into a single `MjData` of that
+simulation's model (its object's), and `mj_step` runs `--substeps` times from it with
 MuJoCo's own stage timers (the fastest of `--repeats` interleaved runs). Printed per stage:
 microseconds per substep, with the contact count and constraint rows. "sensors off" skips the
 contact counters, which feed nothing back into the dynamics: `GraspSim.step` computes them
 only on each call's last substep, so 19 of a control step's 20 substeps cost that. The other
 variants (measurement only; each changes the simulation, which is why the project does not
 use them): multi-contact
-collision off (one contact per geom pair), round objects at condim 4 (no rolling friction),
-MuJoCo's sleeping of resting bodies (the parked objects, and a resting object before the hand
-arrives), and a model holding only the simulation's own object (no parked objects: the same
-state mapped joint by joint).
+collision off (one contact per geom pair), round objects at condim 4 (no rolling friction) and
+MuJoCo's sleeping of resting bodies (a resting object before the hand arrives).
 
     python benchmarks/physics_profile.py [--reach-step 30] [--grasp-step 120] [--substeps 1000]
                                          [--repeats 3]
@@ -25,11 +23,9 @@ import os
 import time
 
 import mujoco
-import numpy as np
 
 from grasp_learning.env import GraspVecEnv
 from grasp_policy_node.scripted import ScriptedPolicy
-from grasp_sim_node import scene
 
 STAGES = {
     "kinematics": "mjTIMER_POS_KINEMATICS", "inertia": "mjTIMER_POS_INERTIA",
@@ -37,12 +33,11 @@ STAGES = {
     "solver": "mjTIMER_CONSTRAINT", "velocity": "mjTIMER_VELOCITY",
     "actuation": "mjTIMER_ACTUATION", "advance": "mjTIMER_ADVANCE",
 }  # fmt: skip
-VARIANTS = ("default", "sensors off", "multiccd off", "round condim 4", "sleep on",
-            "no parked objects")
+VARIANTS = ("default", "sensors off", "multiccd off", "round condim 4", "sleep on")
 
 
 def model_for(env: GraspVecEnv, e: int, variant: str) -> mujoco.MjModel:
-    """Simulation e's model (its parking switches included: `Batch.get_model`), with the variant."""
+    """A copy of simulation e's model (`Batch.get_model`), with the variant."""
     m = env.sim.batch.get_model(e)
     if variant == "sensors off":
         m.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_SENSOR
@@ -53,33 +48,6 @@ def model_for(env: GraspVecEnv, e: int, variant: str) -> mujoco.MjModel:
     elif variant == "sleep on":
         m.opt.enableflags |= mujoco.mjtEnableBit.mjENBL_SLEEP
     return m
-
-
-def own_object_model(env: GraspVecEnv, e: int) -> mujoco.MjModel:
-    """The scene compiled with simulation e's object only (it becomes obj0)."""
-    return scene.build_model([env.specs[env.sim.active[e]]])
-
-
-def mapped_state(full: mujoco.MjModel, small: mujoco.MjModel, src: mujoco.MjData,
-                 obj: int) -> dict[str, np.ndarray]:
-    """src's qpos/qvel/act/ctrl/xfrc in the one-object model's layout (joints by name)."""
-    out = {k: np.zeros(n) for k, n in (("qpos", small.nq), ("qvel", small.nv))}
-    for j in range(small.njnt):
-        name = small.joint(j).name.replace(scene.object_body(0), scene.object_body(obj))
-        jf = full.joint(name).id
-        nq = {0: 7, 1: 4}.get(int(small.jnt_type[j]), 1)
-        nv = {0: 6, 1: 3}.get(int(small.jnt_type[j]), 1)
-        qa, qf = small.jnt_qposadr[j], full.jnt_qposadr[jf]
-        va, vf = small.jnt_dofadr[j], full.jnt_dofadr[jf]
-        out["qpos"][qa:qa + nq] = src.qpos[qf:qf + nq]
-        out["qvel"][va:va + nv] = src.qvel[vf:vf + nv]
-    out["act"], out["ctrl"] = src.act.copy(), src.ctrl.copy()
-    xfrc = np.zeros((small.nbody, 6))
-    for b in range(small.nbody):
-        name = small.body(b).name.replace(scene.object_body(0), scene.object_body(obj))
-        xfrc[b] = src.xfrc_applied[full.body(name).id]
-    out["xfrc_applied"] = xfrc
-    return out
 
 
 def profile(m: mujoco.MjModel, src: mujoco.MjData | dict, substeps: int) -> dict:
@@ -141,12 +109,7 @@ def main() -> None:
             runs = {v: [] for v in VARIANTS}
             for _ in range(args.repeats):  # variants interleaved; the fastest repeat counts
                 for v in VARIANTS:
-                    if v == "no parked objects":
-                        small = own_object_model(env, e)
-                        state = mapped_state(env.sim.model, small, d, int(env.sim.active[e]))
-                        runs[v].append(profile(small, state, args.substeps))
-                    else:
-                        runs[v].append(profile(model_for(env, e, v), d, args.substeps))
+                    runs[v].append(profile(model_for(env, e, v), d, args.substeps))
             for v in VARIANTS:
                 r = min(runs[v], key=lambda x: x["total"])
                 base = base or r["total"]

@@ -9,7 +9,7 @@ Physics, per control step (20 substeps):
 - `GraspSim.step()`: the simulator's path (timed forces, drive, `mujoco.batch` on its threads);
 - bare `Batch.step(nstep=20)` of the simulator's own batch (same model, per-simulation fields);
 - bare `mujoco.mj_step(m, d, 20)` looping over one MjData per environment (one thread), on
-  `batch.get_model(e)` (the model with that environment's parking switches).
+  `batch.get_model(e)` (a copy of that environment's model, its object's).
 Cameras, per environment step (both cameras): `GraspSim.cast()` (ROI) and `cast(roi=False)`
 (full frame; both Embree on the object, MuJoCo on the hand and ground) beside bare `Batch.ray`
 calls of MuJoCo casting everything along the ROI's and the full frame's pixel rays.

@@ -7,6 +7,7 @@ import pytest
 
 from grasp_msgs_py import hand
 from grasp_sim_node import lift, objects, placement, scene
+from grasp_sim_node import sim as simmod
 from grasp_sim_node.baseline import BaselineController, BaselineParams
 from grasp_sim_node.sim import GraspSim
 
@@ -182,8 +183,13 @@ def test_counters_only_on_the_last_substep_change_nothing(cube):
 
     def run(every_substep: bool):
         sim = GraspSim([cube], n_envs=2)
-        if every_substep:  # detached from the batch: the sensor switch is never set
-            sim.disableflags = np.zeros_like(sim.disableflags)
+        if every_substep:  # the sensor switch does nothing: counters on every substep
+            sim._sensors = lambda on: None
+        else:  # the switch reaches the simulations' models
+            sim._sensors(False)
+            assert sim.batch.get_model(1).opt.disableflags & simmod.SENSORS_OFF
+            sim._sensors(True)
+            assert not sim.batch.get_model(1).opt.disableflags & simmod.SENSORS_OFF
         sim.reset(np.arange(2), np.zeros(2, int), np.array([[0.3, 0.05], [0.28, -0.03]]),
                   obj_yaw=[0.2, -0.4])  # fmt: skip
         _baseline_episode(sim, BaselineParams(threshold=0.03, torque=1.6), steps=120)
@@ -400,7 +406,6 @@ def test_roi_cast_equals_full_frame_around_held_mesh_objects():
 def test_occlusion_groups_change_no_pixel(monkeypatch):
     """Envs of different ray counts cast in several MuJoCo calls give the one call's clouds."""
     from grasp_sim_node import key_states
-    from grasp_sim_node import sim as simmod
 
     names = ["cube", "005_tomato_soup_can", "006_mustard_bottle", "013_apple"]
     specs = [objects.load_object(n) for n in names]

@@ -43,10 +43,11 @@ def geom_triangles(model: mujoco.MjModel, geom: int) -> tuple[np.ndarray, np.nda
 class ObjectRays:
     """One Embree scene per object visual geom, in its body's frame."""
 
-    def __init__(self, model: mujoco.MjModel, visual_geoms: list[int], nthreads: int = 0):
+    def __init__(self, visuals: list[tuple[mujoco.MjModel, int]], nthreads: int = 0):
+        """visuals: each object's (model, visual geom)."""
         self.nthreads = nthreads  # 0: all cores
         self.scenes = []
-        for g in visual_geoms:
+        for model, g in visuals:
             verts, faces = geom_triangles(model, g)
             scene = o3d.t.geometry.RaycastingScene()
             scene.add_triangles(

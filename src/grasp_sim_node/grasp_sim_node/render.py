@@ -287,9 +287,9 @@ def render_all(args: argparse.Namespace) -> list[Path]:
     if cams or view:
         import mujoco
 
-        data = sim.get_data(0)
-        mujoco.mj_forward(sim.model, data)
-        renderer = make_renderer(sim.model, w, h)
+        model, data = sim.batch.get_model(0), sim.get_data(0)  # env 0's model: its object
+        mujoco.mj_forward(model, data)
+        renderer = make_renderer(model, w, h)
         try:
             for name in cams:
                 spec = sim.rig.cameras[CAMERA_NAMES.index(name)]

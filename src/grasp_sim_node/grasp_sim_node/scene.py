@@ -8,8 +8,8 @@ Everything runs inside MuJoCo at 500 Hz so that many substeps need no Python:
   blocks the finger; when contact stops the proximal link the tendon error grows and the same
   motor keeps closing the distal link (the BH's TorqueSwitch behaviour);
 - spread: a position actuator on finger 1's spread joint, finger 2 follows by an equality.
-One model holds all the objects of a run; each simulation uses one of them and parks the others
-(collisions off, gravity compensated, far away), switched per simulation by `GraspSim`.
+Each object gets its own model (`build_models`, padded to one MjData layout); `GraspSim` runs
+each simulation on its object's model.
 """
 
 from __future__ import annotations
@@ -25,7 +25,6 @@ from grasp_sim_node.object_spec import ObjectSpec
 FRICTION = "0.8 0.005 0.0001"  # sliding 0.8 everywhere (MuJoCo combines by max)
 HAND_RGBA = (0.25, 0.25, 0.25, 1.0)
 GROUND_RGBA = (0.6, 0.6, 0.6, 1.0)
-PARK_Z = 5.0  # m, parked objects float this high
 
 # Gains of the PD layer (per unit of joint/tendon error); chosen for stability at dt = 2 ms.
 WRIST_KP, WRIST_KV = 3000.0, 120.0  # N/m, N s/m
@@ -198,17 +197,13 @@ def _tendons_xml() -> str:
     ) + "</tendon>"  # fmt: skip
 
 
-def object_body(i: int) -> str:
-    return f"obj{i}"
+OBJECT_BODY = "object"  # the free body of every model's one object
 
 
-def _sensors_xml(n_obj: int) -> str:
-    """Contact counters: every hand geom against each object, self-collisions, hand-ground."""
-    s = []
-    for i in range(n_obj):
-        for g in HAND_GEOMS:
-            s.append(f'<contact name="c_{g.name}_obj{i}" geom1="{g.name}" '
-                     f'body2="{object_body(i)}" data="found"/>')  # fmt: skip
+def _sensors_xml() -> str:
+    """Contact counters: every hand geom against the object, self-collisions, hand-ground."""
+    s = [f'<contact name="c_{g.name}" geom1="{g.name}" body2="{OBJECT_BODY}" data="found"/>'
+         for g in HAND_GEOMS]  # fmt: skip
     pairs = [
         ("f1_knuckle", "f2_knuckle"), ("f1_knuckle", "f3_prox"), ("f2_knuckle", "f3_prox"),
     ]  # fmt: skip
@@ -220,27 +215,46 @@ def _sensors_xml(n_obj: int) -> str:
     return "<sensor>" + "".join(s) + "</sensor>"
 
 
-def park_position(i: int) -> tuple[float, float, float]:
-    """Where object i waits while another one is in use: far outside every camera's view."""
-    return (20.0 + 3.0 * i, 20.0, PARK_Z)
+def object_prefix(i: int) -> str:
+    """Names of object i's geoms and meshes start with this (its visual geom: prefix + '_vis')."""
+    return f"o{i}"
 
 
-def scene_xml(objects: list[ObjectSpec]) -> str:
+def _pad_xml(n_geoms: int, mesh_faces: tuple[int, ...], at: np.ndarray) -> tuple[str, str]:
+    """(asset_xml, geom_xml) that only size a model: n_geoms tiny spheres at the object's centre
+    of mass that collide with nothing (contype 2 meets no conaffinity 2 in another body) but
+    count as collision geoms, and meshes of the given face counts that no geom uses."""
+    geoms = "".join(
+        f'<geom name="pad{k}" type="sphere" size="0.001" pos="{_fmt(at)}" group="5" '
+        f'contype="2" conaffinity="2" mass="0" rgba="0 0 0 0"/>'
+        for k in range(n_geoms)
+    )
+    assets = ""
+    for k, n in enumerate(mesh_faces):  # a flat strip of n triangles
+        v = [(i // 2 * 1e-3, (i % 2) * 1e-3, 0.0) for i in range(n + 2)]
+        f = [(i, i + 1, i + 2) for i in range(n)]
+        assets += (f'<mesh name="pad_mesh{k}" inertia="shell" vertex="{_fmt(v)}" '
+                   f'face="{" ".join(str(x) for t in f for x in t)}"/>')  # fmt: skip
+    return assets, geoms
+
+
+def scene_xml(spec: ObjectSpec, prefix: str = "o0", pad_geoms: int = 0,
+              pad_meshes: tuple[int, ...] = ()) -> str:  # fmt: skip
+    """The hand, the ground and one object (body OBJECT_BODY, geoms named prefix_*); the pads
+    (`_pad_xml`) give models of different objects one MjData layout."""
     from grasp_sim_node import objects as objmod
 
-    assets, bodies = [], []
-    for i, spec in enumerate(objects):
-        a, g = objmod.mjcf_assets(spec, prefix=f"o{i}")
-        assets.append(a)
-        inertia = np.asarray(spec.inertia)
-        full = _fmt([inertia[0, 0], inertia[1, 1], inertia[2, 2],
-                     inertia[0, 1], inertia[0, 2], inertia[1, 2]])  # fmt: skip
-        bodies.append(
-            f'<body name="{object_body(i)}" pos="{_fmt(park_position(i))}">'
-            f'<freejoint name="{object_body(i)}_free"/>'
-            f'<inertial pos="{_fmt(spec.com)}" mass="{spec.mass:.9g}" fullinertia="{full}"/>'
-            f"{g}</body>"
-        )
+    assets, geoms = objmod.mjcf_assets(spec, prefix=prefix)
+    pad_assets, pads = _pad_xml(pad_geoms, pad_meshes, np.asarray(spec.com))
+    inertia = np.asarray(spec.inertia)
+    full = _fmt([inertia[0, 0], inertia[1, 1], inertia[2, 2],
+                 inertia[0, 1], inertia[0, 2], inertia[1, 2]])  # fmt: skip
+    body = (
+        f'<body name="{OBJECT_BODY}" pos="0.3 0 0">'
+        f'<freejoint name="{OBJECT_BODY}_free"/>'
+        f'<inertial pos="{_fmt(spec.com)}" mass="{spec.mass:.9g}" fullinertia="{full}"/>'
+        f"{geoms}{pads}</body>"
+    )
     gr = _fmt(GROUND_RGBA)
     return f"""<mujoco model="bh8_planar_grasp">
   <compiler angle="radian" autolimits="true"/>
@@ -250,29 +264,60 @@ def scene_xml(objects: list[ObjectSpec]) -> str:
   <default>
     <geom friction="{FRICTION}" condim="3" rgba="{_fmt(HAND_RGBA)}"/>
   </default>
-  <asset>{"".join(assets)}</asset>
+  <asset>{assets}{pad_assets}</asset>
   <worldbody>
     <light name="top" pos="0.3 0 2.5" dir="0 0 -1" directional="true" castshadow="false"/>
     <geom name="ground" type="plane" size="4 4 0.1" rgba="{gr}"/>
     {hand_xml()}
-    {"".join(bodies)}
+    {body}
   </worldbody>
   <equality>
     <joint name="spread_sym" joint1="f2_spread" joint2="f1_spread" polycoef="0 1 0 0 0"/>
   </equality>
   {_tendons_xml()}
   {_actuators_xml()}
-  {_sensors_xml(len(objects))}
+  {_sensors_xml()}
 </mujoco>"""
 
 
-def build_model(objects: list[ObjectSpec]) -> mujoco.MjModel:
-    """Compile the scene for these objects (object i is body `obj{i}`).
+def build_model(spec: ObjectSpec) -> mujoco.MjModel:
+    """Compile the scene with this object."""
+    return mujoco.MjModel.from_xml_string(scene_xml(spec))
 
-    The objects not in use in a simulation are parked: `GraspSim` switches their collisions
-    off and compensates their gravity per simulation, so they float still, far away, and
-    cost no constraint rows (a parking weld would add six each).
+
+def build_models(objects: list[ObjectSpec]) -> list[mujoco.MjModel]:
+    """One model per object, all of one MjData layout, so that one `mujoco.batch.Batch` runs
+    each simulation on its object's model (`Batch.set_models`).
+
+    A simulation's model holds its own object only: parked copies of the others (the earlier
+    design) cost 10 % of a physics step (their free joints' kinematics, inertia and
+    integration). The layout needs equal geom and bounding-volume counts: the models with fewer
+    collision geoms get non-colliding pad geoms, and unused pad meshes (a mesh of n faces adds
+    2n - 1 bounding volumes) even out the meshes' bounding volumes.
     """
     if not objects:
-        raise ValueError("build_model needs at least one object")
-    return mujoco.MjModel.from_xml_string(scene_xml(objects))
+        raise ValueError("build_models needs at least one object")
+    names = [object_prefix(i) for i in range(len(objects))]
+    pairs = list(zip(objects, names, strict=True))
+    models = [mujoco.MjModel.from_xml_string(scene_xml(s, n)) for s, n in pairs]
+    if len(models) == 1:
+        return models
+    ngeom = max(m.ngeom for m in models)
+    pads = [ngeom - m.ngeom for m in models]
+    models = [mujoco.MjModel.from_xml_string(scene_xml(s, n, k))
+              for (s, n), k in zip(pairs, pads, strict=True)]  # fmt: skip
+    target = max(m.nbvh for m in models) + 6  # every deficit >= 6: one or two pad meshes
+    out = []
+    for (s, n), k, m in zip(pairs, pads, models, strict=True):
+        out.append(mujoco.MjModel.from_xml_string(scene_xml(s, n, k, _mesh_pads(target - m.nbvh))))
+        if out[-1].nbvh != target or out[-1].ngeom != ngeom:
+            raise RuntimeError(f"{s.name}: padding gave {out[-1].ngeom} geoms / {out[-1].nbvh} "
+                               f"bounding volumes, not {ngeom} / {target}")  # fmt: skip
+    return out
+
+
+def _mesh_pads(deficit: int) -> tuple[int, ...]:
+    """Face counts of pad meshes adding exactly `deficit` (>= 6) bounding volumes (2n - 1 each)."""
+    if deficit % 2:
+        return ((deficit + 1) // 2,)
+    return (2, (deficit - 2) // 2)

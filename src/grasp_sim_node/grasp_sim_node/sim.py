@@ -86,7 +86,9 @@ class GraspSim:
         self.cfg = config or SimConfig()
         self.objects = list(objects)
         self.n_envs = n_envs
-        self.model = scene.build_model(self.objects)
+        # one model per object, one MjData layout: each simulation runs on its object's model
+        self.models = scene.build_models(self.objects)
+        self.model = self.models[0]  # the layout (joints, hand geoms, sensors) of all of them
         self.batch = mujoco.batch.Batch(
             self.model, nsim=n_envs, nthread=min(self.cfg.nthread, n_envs)
         )
@@ -101,13 +103,12 @@ class GraspSim:
         self.finger_dadr = np.array([m.jnt_dofadr[m.joint(n).id] for n in hand.FINGER_JOINTS])
         self.wrist_dadr = np.array([m.jnt_dofadr[m.joint(n).id] for n in hand.WRIST_JOINTS])
         n_obj = len(objects)
-        self.obj_body = np.array([m.body(scene.object_body(i)).id for i in range(n_obj)])
-        self.obj_qadr = np.array([m.jnt_qposadr[m.body_jntadr[b]] for b in self.obj_body])
-        self.obj_dadr = np.array([m.jnt_dofadr[m.body_jntadr[b]] for b in self.obj_body])
+        # every object is the body OBJECT_BODY of its model (per-object arrays kept for callers)
+        body = m.body(scene.OBJECT_BODY).id
+        self.obj_body = np.full(n_obj, body)
+        self.obj_qadr = np.full(n_obj, m.jnt_qposadr[m.body_jntadr[body]])
+        self.obj_dadr = np.full(n_obj, m.jnt_dofadr[m.body_jntadr[body]])
         self.obj_mass = np.array([o.mass for o in objects])
-        # each object's colliding geoms, switched off while it is parked
-        self.obj_coll = [np.flatnonzero((m.geom_bodyid == b) & (m.geom_contype > 0))
-                         for b in self.obj_body]  # fmt: skip
         self.act_wrist = np.array([m.actuator(n).id for n in hand.WRIST_MOTORS])
         self.act_finger = np.array([m.actuator(n).id for n in hand.FINGER_MOTORS])
         self.wrist_actadr = m.actuator_actadr[self.act_wrist]
@@ -115,9 +116,8 @@ class GraspSim:
 
         names = [m.sensor(i).name for i in range(m.nsensor)]
         ng = len(scene.HAND_GEOMS)
-        self.sens_obj = np.array(
-            [[names.index(f"c_{g.name}_obj{i}") for g in scene.HAND_GEOMS] for i in range(n_obj)]
-        )  # (n_obj, n_hand_geoms)
+        self.sens_obj = np.tile([names.index(f"c_{g.name}") for g in scene.HAND_GEOMS],
+                                (n_obj, 1))  # (n_obj, n_hand_geoms): one object body  # fmt: skip
         self.sens_self = np.array([i for i, n in enumerate(names) if n.startswith("self_")])
         self.sens_ground = names.index("ground_hand")
         self.geom_inner = np.array([g.inner for g in scene.HAND_GEOMS])
@@ -126,16 +126,19 @@ class GraspSim:
         links = scene.HAND_LINK_BODIES
         self.geom_link = np.array([links.index(g.link) for g in scene.HAND_GEOMS])
         assert self.sens_obj.shape == (len(objects), ng)
-        # each object's visual geom (group 1): what the cameras see of it, cast by Embree
-        vis = [np.flatnonzero((m.geom_bodyid == b) & (m.geom_group == 1)) for b in self.obj_body]
-        if any(len(v) != 1 for v in vis):
-            raise ValueError("each object body needs exactly one visual geom (group 1)")
-        self.obj_vis_geom = np.array([v[0] for v in vis])
+        # each object's visual geom (group 1) in its model: what the cameras see, cast by Embree
+        self.obj_vis_geom = np.array([mm.geom(f"{scene.object_prefix(i)}_vis").id
+                                      for i, mm in enumerate(self.models)])  # fmt: skip
+        self.object_rays = ObjectRays(list(zip(self.models, self.obj_vis_geom, strict=True)),
+                                      nthreads=self.cfg.nthread)  # fmt: skip
+        # hand and ground colours (the same geoms in every model); each object's own
+        self.geom_rgb = np.clip(np.round(m.geom_rgba[:, :3] * 255), 0, 255).astype(np.uint8)
+        self.vis_rgb = np.array([np.clip(np.round(mm.geom_rgba[g, :3] * 255), 0, 255)
+                                 for mm, g in zip(self.models, self.obj_vis_geom, strict=True)],
+                                np.uint8)  # fmt: skip
+        self.obj_rgb = np.array([np.round(np.asarray(o.rgba[:3]) * 255) for o in objects], np.uint8)
         self.obj_bound = (np.array([o.bound_lo for o in objects]),
                           np.array([o.bound_hi for o in objects]))  # fmt: skip
-        self.object_rays = ObjectRays(m, list(self.obj_vis_geom), nthreads=self.cfg.nthread)
-        self.geom_rgb = np.clip(np.round(m.geom_rgba[:, :3] * 255), 0, 255).astype(np.uint8)
-        self.obj_rgb = np.array([np.round(np.asarray(o.rgba[:3]) * 255) for o in objects], np.uint8)
 
         b = self.batch
         self.qpos = b.bind("qpos")
@@ -147,11 +150,7 @@ class GraspSim:
         self.sensordata = b.bind("sensordata")
         self.actuator_force = b.bind("actuator_force")
         self.active = np.zeros(n_envs, dtype=np.int64)
-        if n_obj > 1:  # per-simulation parking switches
-            self.gravcomp = b.expand("body_gravcomp")
-            self.contype = b.expand("geom_contype")
-            self.conaffinity = b.expand("geom_conaffinity")
-        self.disableflags = b.expand("opt.disableflags")  # per simulation: sensors off/on
+        self.use_models()
         self.vz = np.zeros(n_envs)
         self.dist = Disturbances(
             np.zeros((n_envs, 3)), np.zeros(n_envs, np.int64), np.zeros((n_envs, 3)),
@@ -162,6 +161,19 @@ class GraspSim:
             obj_index=np.zeros(n_envs, int),
             obj_xy=np.tile([0.3, 0.0], (n_envs, 1)),
         )
+
+    def use_models(self) -> None:
+        """Run each simulation on its active object's model (after `active` changed)."""
+        self.batch.set_models([self.models[a] for a in self.active])
+
+    def _sensors(self, on: bool) -> None:
+        """Contact counters on or off in every model (they are shared by the simulations)."""
+        for mm in self.models:
+            if on:
+                mm.opt.disableflags &= ~SENSORS_OFF
+            else:
+                mm.opt.disableflags |= SENSORS_OFF
+        self.use_models()  # Batch.set_models: set a model again after editing it
 
     # ------------------------------------------------------------------ reset
     def reset(
@@ -186,13 +198,7 @@ class GraspSim:
         if k == 0:
             return
         self.active[ids] = np.asarray(obj_index, dtype=np.int64)
-        if len(self.objects) > 1:
-            for e in ids:
-                for i, (body, geoms) in enumerate(zip(self.obj_body, self.obj_coll, strict=True)):
-                    on = i == self.active[e]
-                    self.gravcomp[e, body] = 0.0 if on else 1.0
-                    self.contype[e, geoms] = 1 if on else 0
-                    self.conaffinity[e, geoms] = 1 if on else 0
+        self.use_models()
         self.batch.reset(ids, stage=mujoco.mjtStage.mjSTAGE_NONE)
         qpos = self.home_qpos[None].repeat(k, 0)
         qvel = np.zeros((k, self.model.nv))
@@ -276,9 +282,11 @@ class GraspSim:
             # back into the dynamics: the substeps before it skip them (same trajectory)
             quiet = chunk - 1 if chunk == n else chunk
             if quiet:
-                self.disableflags[ids] |= SENSORS_OFF
-                self.batch.step(ids=sel, nstep=quiet)
-                self.disableflags[ids] &= ~SENSORS_OFF
+                self._sensors(False)
+                try:
+                    self.batch.step(ids=sel, nstep=quiet)
+                finally:
+                    self._sensors(True)
             if chunk > quiet:
                 self.batch.step(ids=sel, nstep=1)
             d.remaining[ids] = np.maximum(d.remaining[ids] - chunk, 0)
@@ -439,7 +447,10 @@ class GraspSim:
             geom = np.where(mask, geom, -1)
             xyz = org + vec * depth[..., None]
             xyz[~mask] = 0.0
-            rgb = self.geom_rgb[np.maximum(geom, 0)]
+            act = self.active[ids]
+            on_obj = geom == self.obj_vis_geom[act][:, None]  # MuJoCo's own hits are group 0
+            rgb = np.where(on_obj[..., None], self.vis_rgb[act][:, None],
+                           self.geom_rgb[np.maximum(geom, 0)])  # fmt: skip
             rgb[~mask] = 0
         else:
             act = self.active[ids]
@@ -477,7 +488,8 @@ class GraspSim:
             xyz = np.zeros((k * n, 3))
             xyz[flat] = rig.origins[cam] + vec * dist[:, None]
             rgb = np.zeros((k * n, 3), np.uint8)
-            rgb[flat] = self.geom_rgb[hit_geom]
+            rgb[flat] = np.where(hidden[:, None], self.geom_rgb[np.maximum(g_occ, 0)],
+                                 self.vis_rgb[obj])  # fmt: skip
             mask, camera, pixel, depth, geom = (a.reshape(k, n) for a in (mask, camera, pixel,
                                                                           depth, geom))
             xyz, rgb = xyz.reshape(k, n, 3), rgb.reshape(k, n, 3)
