@@ -8,7 +8,8 @@ first on PYTHONPATH (this venv's dependencies), base then head, `--repeats` time
     python benchmarks/compare_commits.py BASE [--head HEAD] [--repeats 2] [-- ARGS...]
 
 ARGS go to env_throughput.py (default: --n-envs 128 --steps 100). Printed per repeat and N: env
-steps/s of one process and of two workers for base and head, and head / base.
+steps/s of one process, of two workers and of physics alone for base and head with head / base,
+and the one-process stage costs of both.
 """
 
 from __future__ import annotations
@@ -83,6 +84,9 @@ def main(argv: list[str] | None = None) -> int:
                           + _pair("two workers", b, h, "workers_env_steps_per_s")
                           + _pair("physics alone", b, h, "physics_steps_per_s")
                           + f"; load {h['loadavg'][0]:.2f}", flush=True)  # fmt: skip
+                    sb, sh = b["stage_us_per_env_step"], h["stage_us_per_env_step"]
+                    print("         us per env step (one process): " + ", ".join(
+                        f"{k} {sb[k]:.0f} -> {sh[k]:.0f}" for k in sb if k in sh), flush=True)
         finally:
             for tree in trees.values():
                 git("worktree", "remove", "--force", str(tree))
