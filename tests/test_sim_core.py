@@ -403,6 +403,28 @@ def test_roi_cast_equals_full_frame_around_held_mesh_objects():
     assert roi.mask.sum() < full.mask.sum() / 10
 
 
+def test_each_simulation_runs_on_its_objects_model():
+    """One padded model per object: one layout, each env's object seen in its own colour."""
+    from grasp_sim_node import key_states
+
+    names = ["cube", "005_tomato_soup_can", "006_mustard_bottle", "013_apple"]
+    specs = [objects.load_object(n) for n in names]
+    sim = GraspSim(specs, n_envs=4)
+    assert len({(m.ngeom, m.nbvh, m.nq, m.nv, m.nsensordata) for m in sim.models}) == 1
+    rng = np.random.default_rng(2)
+    order = [2, 0, 3, 1]  # env e holds object order[e]
+    for e, i in enumerate(order):
+        key_states.reset_to(sim, e, i, key_states.shallow_grasp(rng, specs[i]))
+    cl = sim.cast()
+    for e, i in enumerate(order):
+        m = sim.batch.get_model(e)
+        assert m.geom(int(sim.obj_vis_geom[i])).name == f"{scene.object_prefix(i)}_vis"
+        assert m.body(scene.OBJECT_BODY).mass[0] == pytest.approx(specs[i].mass)
+        seen = cl.mask[e] & (cl.geom[e] == sim.obj_vis_geom[i])
+        assert seen.sum() > 30
+        assert (cl.rgb[e, seen] == sim.obj_rgb[i]).all()
+
+
 def test_occlusion_groups_change_no_pixel(monkeypatch):
     """Envs of different ray counts cast in several MuJoCo calls give the one call's clouds."""
     from grasp_sim_node import key_states

@@ -280,17 +280,12 @@ def scene_xml(spec: ObjectSpec, prefix: str = "o0", pad_geoms: int = 0,
 </mujoco>"""
 
 
-def build_model(spec: ObjectSpec) -> mujoco.MjModel:
-    """Compile the scene with this object."""
-    return mujoco.MjModel.from_xml_string(scene_xml(spec))
-
-
 def build_models(objects: list[ObjectSpec]) -> list[mujoco.MjModel]:
     """One model per object, all of one MjData layout, so that one `mujoco.batch.Batch` runs
     each simulation on its object's model (`Batch.set_models`).
 
     A simulation's model holds its own object only: parked copies of the others (the earlier
-    design) cost 10 % of a physics step (their free joints' kinematics, inertia and
+    design) cost 8-10 % of a physics step (their free joints' kinematics, inertia and
     integration). The layout needs equal geom and bounding-volume counts: the models with fewer
     collision geoms get non-colliding pad geoms, and unused pad meshes (a mesh of n faces adds
     2n - 1 bounding volumes) even out the meshes' bounding volumes.
