@@ -292,22 +292,23 @@ def build_models(objects: list[ObjectSpec]) -> list[mujoco.MjModel]:
     """
     if not objects:
         raise ValueError("build_models needs at least one object")
+    from grasp_sim_node import objects as objmod
+
     names = [object_prefix(i) for i in range(len(objects))]
     pairs = list(zip(objects, names, strict=True))
-    models = [mujoco.MjModel.from_xml_string(scene_xml(s, n)) for s, n in pairs]
-    if len(models) == 1:
-        return models
-    ngeom = max(m.ngeom for m in models)
-    pads = [ngeom - m.ngeom for m in models]
-    models = [mujoco.MjModel.from_xml_string(scene_xml(s, n, k))
-              for (s, n), k in zip(pairs, pads, strict=True)]  # fmt: skip
-    target = max(m.nbvh for m in models) + 6  # every deficit >= 6: one or two pad meshes
-    out = []
-    for (s, n), k, m in zip(pairs, pads, models, strict=True):
-        out.append(mujoco.MjModel.from_xml_string(scene_xml(s, n, k, _mesh_pads(target - m.nbvh))))
-        if out[-1].nbvh != target or out[-1].ngeom != ngeom:
-            raise RuntimeError(f"{s.name}: padding gave {out[-1].ngeom} geoms / {out[-1].nbvh} "
-                               f"bounding volumes, not {ngeom} / {target}")  # fmt: skip
+    n_geoms = [objmod.mjcf_assets(s, prefix=n)[1].count("<geom ") for s, n in pairs]
+    pads = [max(n_geoms) - k for k in n_geoms]
+    first = [mujoco.MjModel.from_xml_string(scene_xml(s, n, k))
+             for (s, n), k in zip(pairs, pads, strict=True)]  # fmt: skip
+    if len(first) == 1:
+        return first
+    target = max(m.nbvh for m in first) + 6  # every deficit >= 6: one or two pad meshes
+    out = [mujoco.MjModel.from_xml_string(scene_xml(s, n, k, _mesh_pads(target - m.nbvh)))
+           for (s, n), k, m in zip(pairs, pads, first, strict=True)]  # fmt: skip
+    for s, m in zip(objects, out, strict=True):
+        if m.nbvh != target or m.ngeom != first[0].ngeom:
+            raise RuntimeError(f"{s.name}: padding gave {m.ngeom} geoms / {m.nbvh} bounding "
+                               f"volumes, not {first[0].ngeom} / {target}")  # fmt: skip
     return out
 
 

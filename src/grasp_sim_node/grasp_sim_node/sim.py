@@ -131,11 +131,8 @@ class GraspSim:
                                       for i, mm in enumerate(self.models)])  # fmt: skip
         self.object_rays = ObjectRays(list(zip(self.models, self.obj_vis_geom, strict=True)),
                                       nthreads=self.cfg.nthread)  # fmt: skip
-        # hand and ground colours (the same geoms in every model); each object's own
+        # hand and ground colours (the same geoms in every model); an object's hits get obj_rgb
         self.geom_rgb = np.clip(np.round(m.geom_rgba[:, :3] * 255), 0, 255).astype(np.uint8)
-        self.vis_rgb = np.array([np.clip(np.round(mm.geom_rgba[g, :3] * 255), 0, 255)
-                                 for mm, g in zip(self.models, self.obj_vis_geom, strict=True)],
-                                np.uint8)  # fmt: skip
         self.obj_rgb = np.array([np.round(np.asarray(o.rgba[:3]) * 255) for o in objects], np.uint8)
         self.obj_bound = (np.array([o.bound_lo for o in objects]),
                           np.array([o.bound_hi for o in objects]))  # fmt: skip
@@ -449,7 +446,7 @@ class GraspSim:
             xyz[~mask] = 0.0
             act = self.active[ids]
             on_obj = geom == self.obj_vis_geom[act][:, None]  # MuJoCo's own hits are group 0
-            rgb = np.where(on_obj[..., None], self.vis_rgb[act][:, None],
+            rgb = np.where(on_obj[..., None], self.obj_rgb[act][:, None],
                            self.geom_rgb[np.maximum(geom, 0)])  # fmt: skip
             rgb[~mask] = 0
         else:
@@ -489,7 +486,7 @@ class GraspSim:
             xyz[flat] = rig.origins[cam] + vec * dist[:, None]
             rgb = np.zeros((k * n, 3), np.uint8)
             rgb[flat] = np.where(hidden[:, None], self.geom_rgb[np.maximum(g_occ, 0)],
-                                 self.vis_rgb[obj])  # fmt: skip
+                                 self.obj_rgb[obj])  # fmt: skip
             mask, camera, pixel, depth, geom = (a.reshape(k, n) for a in (mask, camera, pixel,
                                                                           depth, geom))
             xyz, rgb = xyz.reshape(k, n, 3), rgb.reshape(k, n, 3)
