@@ -9,7 +9,8 @@ first on PYTHONPATH (this venv's dependencies), base then head, `--repeats` time
 
 ARGS go to env_throughput.py (default: --n-envs 128 --steps 100). Printed per repeat and N: env
 steps/s of one process, of two workers and of physics alone for base and head with head / base,
-and the one-process stage costs of both.
+and the one-process stage costs of both, with the machine probe of each run that has one
+(`machine_probe.py`: fixed work, so a slower reading is a slower machine).
 """
 
 from __future__ import annotations
@@ -79,6 +80,13 @@ def main(argv: list[str] | None = None) -> int:
                 rows.append(got)
                 print(f"repeat {rep + 1}: base {revs['base'][:9]}, head {revs['head'][:9]}, "
                       f"{got['head'].get('cpu_model', '?')}", flush=True)  # fmt: skip
+                for name in ("base", "head"):  # runs of commits with benchmarks/machine_probe.py
+                    if "probe_before" in got[name]:
+                        probes = (got[name]["probe_before"], got[name]["probe_after"])
+                        print(f"  {name} run's machine probe, one core / both cores, fastest us: "
+                              + ", then ".join(f"{p['one_core_us'][0]:.1f} / "
+                                               f"{p['two_cores_us'][0]:.1f}" for p in probes)
+                              + " (before, after)", flush=True)  # fmt: skip
                 for b, h in zip(got["base"]["runs"], got["head"]["runs"], strict=True):
                     print(f"  N={b['n_envs']:4d}" + _pair("one process", b, h, "env_steps_per_s")
                           + _pair("two workers", b, h, "workers_env_steps_per_s")

@@ -15,6 +15,10 @@ processes of N/2 envs with one MuJoCo thread each (the form training uses with `
 the same episodes), timed over the same number of steps, policy included; compared with the
 physics alone of the one-process run.
 
+The machine probe (`machine_probe.py`: one fixed `mj_step` workload on one core and on both at
+once) is printed and recorded before and after, so that runs of different hours or machines can
+be told apart from changes of the code.
+
     python benchmarks/env_throughput.py [--n-envs 8 16 32] [--steps 100] [--json out.json]
 """
 
@@ -29,6 +33,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
+from machine_probe import describe, probe  # benchmarks/machine_probe.py
 from parallel_env import rate as worker_rate  # benchmarks/parallel_env.py
 
 from grasp_learning import env as envmod
@@ -188,6 +193,8 @@ def main() -> None:
     cpu = cpu_model()
     print(f"load average {' '.join(f'{x:.2f}' for x in load0)} ({os.cpu_count()} CPUs: {cpu}) "
           "before", flush=True)  # fmt: skip
+    probe0 = probe()
+    print(f"{describe(probe0)} before", flush=True)
     rows = []
     for n in args.n_envs:
         rows.append(run(n, args.steps, args.warmup, args.seed, args.nthread))
@@ -229,11 +236,14 @@ def main() -> None:
     print(f"{'phys. alone':12s}" + "".join(
         f"{r['physics_only_us_per_env_step']:9.0f}{'':7s}" for r in rows))  # fmt: skip
     load1 = os.getloadavg()
+    probe1 = probe()
     print(f"\nload average {' '.join(f'{x:.2f}' for x in load1)} after")
+    print(f"{describe(probe1)} after")
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         out = {"load_before": list(load0), "load_after": list(load1), "cpus": os.cpu_count(),
-               "cpu_model": cpu, "runs": rows}  # fmt: skip
+               "cpu_model": cpu, "probe_before": probe0, "probe_after": probe1,
+               "runs": rows}  # fmt: skip
         args.json.write_text(json.dumps(out, indent=2) + "\n")
         print(f"wrote {args.json}")
 

@@ -1,22 +1,30 @@
-"""What cheaper physics settings would buy: env steps/s with the contacts or the solver changed.
+"""What cheaper physics settings would buy, and cost: env steps/s, or grasp trials, per variant.
 
 MuJoCo combines two geoms' condim by the maximum unless one has a higher `priority`, so hand
 geoms with priority 1 and condim 3 (or 4) make every hand-object contact pure sliding friction
 (or sliding + torsional) while round objects keep condim 6 against the ground. The solver
 variants loosen the Newton solver's tolerance (1e-8 -> 1e-6) or cap its iterations (100 -> 10).
-Each changes the simulation, which is why the project does not use them; this measures the
-gain. Each variant runs the scripted baseline in a `GraspVecEnv` for whole episodes; variants
-alternate, repeated.
+"multi-contact off" keeps one contact per pair of convex geoms (MuJoCo's multiccd off), the
+largest saving `physics_profile.py` finds. Each changes the simulation, which is why the project
+does not use them; this measures the gain. Each variant runs the scripted baseline in a
+`GraspVecEnv` for whole episodes; variants alternate, repeated.
+
+`--eval VARIANT -- ARGS` measures the cost instead: `grasp_eval ARGS` (the trial runner) with
+every model patched by the variant, e.g. the shipped policy on the unseen objects:
 
     python benchmarks/physics_options.py [--n-envs 128] [--steps 200] [--repeats 2]
+    python benchmarks/physics_options.py --eval "multi-contact off" -- --policy learned \
+        --objects test --tasks static --trials 10
 """
 
 from __future__ import annotations
 
 import argparse
 import os
+import sys
 import time
 from collections.abc import Callable
+from contextlib import contextmanager
 
 import mujoco
 import numpy as np
@@ -46,9 +54,21 @@ def solver(tolerance: float | None = None, iterations: int | None = None):
     return patch
 
 
-def run(n_envs: int, steps: int, patch: Callable[[mujoco.MjModel], None] | None,
-        ) -> tuple[float, float]:  # fmt: skip
-    """(env steps/s, physics us per env step) of one variant."""
+def multi_contact_off(m: mujoco.MjModel) -> None:
+    m.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_MULTICCD
+
+
+Patch = Callable[[mujoco.MjModel], None]
+VARIANTS: dict[str, Patch | None] = {
+    "default (as simulated)": None, "hand condim 3": hand_condim(3),
+    "hand condim 4": hand_condim(4), "solver tolerance 1e-6": solver(tolerance=1e-6),
+    "solver iterations 10": solver(iterations=10), "multi-contact off": multi_contact_off,
+}  # fmt: skip
+
+
+@contextmanager
+def patched_models(patch: Patch | None):
+    """Every model `scene.build_models` makes inside the block gets the variant's patch."""
     build = simmod.scene.build_models
 
     def patched(objs):
@@ -59,9 +79,15 @@ def run(n_envs: int, steps: int, patch: Callable[[mujoco.MjModel], None] | None,
 
     simmod.scene.build_models = patched
     try:
-        env = GraspVecEnv(n_envs, seed=0)
+        yield
     finally:
         simmod.scene.build_models = build
+
+
+def run(n_envs: int, steps: int, patch: Patch | None) -> tuple[float, float]:
+    """(env steps/s, physics us per env step) of one variant."""
+    with patched_models(patch):
+        env = GraspVecEnv(n_envs, seed=0)
     policy = ScriptedPolicy(n_envs)
     obs = env.reset()
     policy.reset()
@@ -83,17 +109,27 @@ def run(n_envs: int, steps: int, patch: Callable[[mujoco.MjModel], None] | None,
     return n_envs * steps / wall, physics / (n_envs * steps) * 1e6
 
 
-def main() -> None:
+def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    split = argv.index("--") if "--" in argv else len(argv)
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--n-envs", type=int, default=128)
     ap.add_argument("--steps", type=int, default=200, help="vector steps per variant (200 = 8 s)")
     ap.add_argument("--repeats", type=int, default=2)
-    args = ap.parse_args()
+    ap.add_argument("--eval", metavar="VARIANT", choices=list(VARIANTS),
+                    help="run grasp_eval with the arguments after -- on this variant")
+    args = ap.parse_args(argv[:split])
+    if args.eval is not None:
+        from grasp_learning import evaluate
+
+        print(f"grasp_eval with physics variant {args.eval!r}", flush=True)
+        with patched_models(VARIANTS[args.eval]):
+            return evaluate.main(argv[split + 1 :])
+    if split < len(argv):
+        ap.error("arguments after -- go to grasp_eval, with --eval VARIANT")
     if args.n_envs < 1 or args.steps < 1 or args.repeats < 1:
         ap.error("--n-envs, --steps and --repeats must be >= 1")
-    variants = {"default (as simulated)": None, "hand condim 3": hand_condim(3),
-                "hand condim 4": hand_condim(4), "solver tolerance 1e-6": solver(tolerance=1e-6),
-                "solver iterations 10": solver(iterations=10)}  # fmt: skip
+    variants = VARIANTS
     rows: dict[str, list[tuple[float, float]]] = {k: [] for k in variants}
     print(f"load average {os.getloadavg()[0]:.2f} ({os.cpu_count()} CPUs) before", flush=True)
     for _ in range(args.repeats):
@@ -107,7 +143,8 @@ def main() -> None:
         rate, phys = np.mean([x[0] for x in r]), np.mean([x[1] for x in r])
         print(f"{name:24s} {rate:11.0f} {phys:15.0f} {rate / base:10.2f}")
     print(f"load average {os.getloadavg()[0]:.2f} after")
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(main())

@@ -134,6 +134,7 @@ class GraspSim:
         # hand and ground colours (the same geoms in every model); an object's hits get obj_rgb
         self.geom_rgb = np.clip(np.round(m.geom_rgba[:, :3] * 255), 0, 255).astype(np.uint8)
         self.obj_rgb = np.array([np.round(np.asarray(o.rgba[:3]) * 255) for o in objects], np.uint8)
+        self._rgb_table = np.concatenate([self.geom_rgb, self.obj_rgb])  # geoms', then objects'
         self.obj_bound = (np.array([o.bound_lo for o in objects]),
                           np.array([o.bound_hi for o in objects]))  # fmt: skip
 
@@ -483,10 +484,11 @@ class GraspSim:
             geom = np.full(k * n, -1)
             geom[flat] = hit_geom
             xyz = np.zeros((k * n, 3))
-            xyz[flat] = rig.origins[cam] + vec * dist[:, None]
-            rgb = np.zeros((k * n, 3), np.uint8)
-            rgb[flat] = np.where(hidden[:, None], self.geom_rgb[np.maximum(g_occ, 0)],
-                                 self.obj_rgb[obj])  # fmt: skip
+            hit = vec * dist[:, None]
+            hit += rig.origins[cam]
+            xyz[flat] = hit
+            rgb = np.zeros((k * n, 3), np.uint8)  # hand/ground geoms' colours, then objects'
+            rgb[flat] = self._rgb_table[np.where(hidden, g_occ, len(self.geom_rgb) + obj)]
             mask, camera, pixel, depth, geom = (a.reshape(k, n) for a in (mask, camera, pixel,
                                                                           depth, geom))
             xyz, rgb = xyz.reshape(k, n, 3), rgb.reshape(k, n, 3)
@@ -556,14 +558,16 @@ class GraspSim:
         """Depth of each ray's hit on its env's object (inf: none), one path for every cast.
 
         Ray i is row `ray[i]` of the rig's table, from camera cam[i], in env row[i] of the
-        poses pos (k, 3), rot (k, 3, 3). It goes into the object's body frame (x_body =
-        (x - p) @ R) in float32, the precision Embree casts in.
+        poses pos (k, 3), rot (k, 3, 3); rays come env by env (row sorted, as both casts make
+        them), so each env's rotation is repeated rather than gathered per ray. Each ray goes
+        into the object's body frame (x_body = (x - p) @ R) in float32, the precision Embree
+        casts in.
         """
         rig = self.rig
         o_body = ((rig.origins[None] - pos[:, None]) @ rot).astype(np.float32)  # (k, C, 3)
-        r = rot.astype(np.float32)[row]
-        v = rig.dirs_all32[ray]
-        d_body = v[:, :1] * r[:, 0] + v[:, 1:2] * r[:, 1] + v[:, 2:] * r[:, 2]
+        assert (row[1:] >= row[:-1]).all(), "rays must come env by env"
+        r = np.repeat(rot.astype(np.float32), np.bincount(row, minlength=len(rot)), axis=0)
+        d_body = np.einsum("ni,nij->nj", rig.dirs_all32[ray], r)  # v @ R, row by row
         return self.object_rays.cast(obj, o_body[row, cam], d_body)
 
     def depth_image(self, env: int, cam: int) -> np.ndarray:
