@@ -1,0 +1,59 @@
+"""The benchmark helpers other figures rest on: the machine probe and the physics variants."""
+
+from __future__ import annotations
+
+import importlib
+from pathlib import Path
+
+import mujoco
+import pytest
+
+from grasp_sim_node import objects, scene
+from grasp_sim_node.sim import GraspSim
+
+BENCHMARKS = Path(__file__).resolve().parents[1] / "benchmarks"
+MULTICCD = int(mujoco.mjtDisableBit.mjDSBL_MULTICCD)
+
+
+@pytest.fixture
+def bench(monkeypatch):
+    """Import a benchmark module by name (the probe's spawned processes import it too)."""
+    monkeypatch.syspath_prepend(str(BENCHMARKS))
+    return importlib.import_module
+
+
+def test_machine_probe_times_one_core_and_both(bench, capsys):
+    probe = bench("machine_probe")
+    p = probe.probe(repeats=2)
+    for key in ("one_core_us", "two_cores_us"):
+        fastest, median = p[key]
+        assert 0.0 < fastest <= median < 1e4
+    assert p["repeats"] == 2
+    assert probe.describe(p).startswith("machine probe (mj_step of one fixed state")
+    with pytest.raises(SystemExit):
+        probe.main(["--repeats", "0"])
+    assert "--repeats must be >= 1" in capsys.readouterr().err
+
+
+def test_physics_variant_patches_every_model_only_inside_the_block(bench):
+    options = bench("physics_options")
+    build = scene.build_models
+    cube = objects.make_cube()
+    with options.patched_models(options.VARIANTS["multi-contact off"]):
+        sim = GraspSim([cube, objects.load_object("013_apple")], n_envs=2)
+        assert all(m.opt.disableflags & MULTICCD for m in sim.models)
+        sim.active[:] = 1
+        sim.use_models()
+        assert sim.batch.get_model(1).opt.disableflags & MULTICCD
+    assert scene.build_models is build
+    assert not GraspSim([cube], n_envs=1).model.opt.disableflags & MULTICCD
+
+
+def test_physics_options_refuses_grasp_eval_arguments_without_a_variant(bench, capsys):
+    options = bench("physics_options")
+    with pytest.raises(SystemExit):
+        options.main(["--", "--objects", "test"])
+    assert "with --eval VARIANT" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        options.main(["--eval", "no such variant"])
+    assert "invalid choice" in capsys.readouterr().err
