@@ -5,7 +5,8 @@ The 2-core machines of this project differ between sessions and drift within one
 is therefore printed beside this probe: MuJoCo stepping the project's scene (the cube resting
 on the ground, the hand at home) from one fixed state, on one core and on both cores at once
 (two processes), the fastest and the median of `repeats` blocks of 100 steps. The work is the
-same in every run, so a slower probe reading means a slower machine, not slower code.
+same in every run of one scene, so a slower reading means a slower machine, not slower code
+(the scene is the project's own: readings of commits that changed `scene.py` do not compare).
 
     python benchmarks/machine_probe.py [--repeats 15]
 """

@@ -129,11 +129,10 @@ def main(argv: list[str] | None = None) -> int:
         ap.error("arguments after -- go to grasp_eval, with --eval VARIANT")
     if args.n_envs < 1 or args.steps < 1 or args.repeats < 1:
         ap.error("--n-envs, --steps and --repeats must be >= 1")
-    variants = VARIANTS
-    rows: dict[str, list[tuple[float, float]]] = {k: [] for k in variants}
+    rows: dict[str, list[tuple[float, float]]] = {k: [] for k in VARIANTS}
     print(f"load average {os.getloadavg()[0]:.2f} ({os.cpu_count()} CPUs) before", flush=True)
     for _ in range(args.repeats):
-        for name, patch in variants.items():
+        for name, patch in VARIANTS.items():
             rows[name].append(run(args.n_envs, args.steps, patch))
             print(f"  {name}: {rows[name][-1][0]:.0f} env steps/s", flush=True)
     base = np.mean([r[0] for r in rows["default (as simulated)"]])
