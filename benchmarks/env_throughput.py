@@ -19,6 +19,10 @@ The machine probe (`machine_probe.py`: one fixed `mj_step` workload on one core 
 once) is printed and recorded before and after, so that runs of different hours or machines can
 be told apart from changes of the code.
 
+`--substeps N` is a what-if, not a setting of the stack: the env at another policy rate (10: 50
+Hz, half the physics per step), to tell what a different control rate would buy before anyone
+retrains for it. Use twice the steps at 10 substeps to cover the same whole episodes.
+
     python benchmarks/env_throughput.py [--n-envs 8 16 32] [--steps 100] [--json out.json]
 """
 
@@ -122,10 +126,13 @@ def instrument(env: GraspVecEnv, timer: StageTimer, snapshots: list) -> Callable
     return undo
 
 
-def run(n_envs: int, steps: int, warmup: int, seed: int, nthread: int | None = None) -> dict:
+def run(n_envs: int, steps: int, warmup: int, seed: int, nthread: int | None = None,
+        substeps: int | None = None) -> dict:
     cfg = default_config()
     if nthread is not None:
         cfg.nthread = nthread
+    if substeps is not None:
+        cfg.n_substeps = substeps
     env = GraspVecEnv(n_envs, cfg, seed=seed)
     policy = ScriptedPolicy(n_envs)
     obs = env.reset()
@@ -171,7 +178,7 @@ def run(n_envs: int, steps: int, warmup: int, seed: int, nthread: int | None = N
     }  # fmt: skip
 
 
-def main() -> None:
+def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--n-envs", type=int, nargs="+", default=[8, 16, 32])
     ap.add_argument("--steps", type=int, default=100, help="timed vector steps per N")
@@ -182,26 +189,36 @@ def main() -> None:
                     help="skip the two-worker form")
     ap.add_argument("--nthread", type=int, default=None,
                     help="MuJoCo threads of the one-process form (default: the config's, 2)")
-    args = ap.parse_args()
+    ap.add_argument("--substeps", type=int, default=None,
+                    help="what-if: 2 ms PD substeps per env step, another policy rate (default: "
+                         "the config's 20, 25 Hz, which the shipped policy runs at)")
+    args = ap.parse_args(argv)
     if any(n < 1 for n in args.n_envs):
         ap.error("--n-envs: each count must be >= 1")
     if args.steps < 1 or args.warmup < 0:
         ap.error("--steps must be >= 1 and --warmup >= 0")
     if args.nthread is not None and args.nthread < 1:
         ap.error(f"--nthread must be >= 1, got {args.nthread}")
+    if args.substeps is not None and args.substeps < 1:
+        ap.error(f"--substeps must be >= 1, got {args.substeps}")
+    substeps = default_config().n_substeps if args.substeps is None else args.substeps
     load0 = os.getloadavg()
     cpu = cpu_model()
     print(f"load average {' '.join(f'{x:.2f}' for x in load0)} ({os.cpu_count()} CPUs: {cpu}) "
           "before", flush=True)  # fmt: skip
     probe0 = probe()
     print(f"{describe(probe0)} before", flush=True)
+    if substeps != default_config().n_substeps:
+        print(f"what-if: {substeps} substeps per env step ({1 / (0.002 * substeps):.4g} Hz policy; "
+              f"the shipped policy runs at {default_config().n_substeps})", flush=True)
     rows = []
     for n in args.n_envs:
-        rows.append(run(n, args.steps, args.warmup, args.seed, args.nthread))
+        rows.append(run(n, args.steps, args.warmup, args.seed, args.nthread, substeps))
         r = rows[-1]
         if args.workers and n % 2 == 0:
-            r["workers_env_steps_per_s"] = worker_rate("two workers", n, args.steps,
-                                                       args.warmup, args.seed)  # fmt: skip
+            r["workers_env_steps_per_s"] = worker_rate(
+                "two workers", n, args.steps, args.warmup, args.seed, substeps
+            )
             r["workers_ratio"] = r["workers_env_steps_per_s"] / r["physics_steps_per_s"]
             r["workers_loadavg"] = list(os.getloadavg())
         print(f"  N={n}: {r['steps']} steps in {r['wall_s']:.1f} s, {r['resets']} resets, "
@@ -243,7 +260,7 @@ def main() -> None:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         out = {"load_before": list(load0), "load_after": list(load1), "cpus": os.cpu_count(),
                "cpu_model": cpu, "probe_before": probe0, "probe_after": probe1,
-               "runs": rows}  # fmt: skip
+               "n_substeps": substeps, "runs": rows}  # fmt: skip
         args.json.write_text(json.dumps(out, indent=2) + "\n")
         print(f"wrote {args.json}")
 

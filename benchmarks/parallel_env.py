@@ -17,14 +17,18 @@ import time
 import numpy as np
 
 
-def rate(kind: str, n_envs: int, steps: int, warmup: int, seed: int = 0) -> float:
-    """Env steps/s of `steps` timed vector steps (the scripted policy's time included)."""
+def rate(kind: str, n_envs: int, steps: int, warmup: int, seed: int = 0,
+         substeps: int | None = None) -> float:
+    """Env steps/s of `steps` timed vector steps (the scripted policy's time included);
+    substeps: PD substeps per env step (default: the config's)."""
     from grasp_learning.config import default_config
     from grasp_learning.env import GraspVecEnv
     from grasp_learning.parallel_env import ParallelVecEnv
     from grasp_policy_node.scripted import ScriptedPolicy
 
     cfg = default_config()
+    if substeps is not None:
+        cfg.n_substeps = substeps
     env = GraspVecEnv(n_envs, cfg, seed=seed) if kind == "one process" else \
         ParallelVecEnv(n_envs, cfg, seed=seed, n_workers=2)  # fmt: skip
     try:

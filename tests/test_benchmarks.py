@@ -1,4 +1,5 @@
-"""The benchmark helpers other figures rest on: the machine probe and the physics variants."""
+"""The benchmark helpers other figures rest on: the machine probe, the physics variants and the
+throughput benchmark's policy-rate what-if."""
 
 from __future__ import annotations
 
@@ -57,3 +58,14 @@ def test_physics_options_refuses_grasp_eval_arguments_without_a_variant(bench, c
     with pytest.raises(SystemExit):
         options.main(["--eval", "no such variant"])
     assert "invalid choice" in capsys.readouterr().err
+
+
+def test_env_throughput_what_if_runs_the_env_and_its_physics_at_that_rate(bench, capsys):
+    throughput = bench("env_throughput")
+    r = throughput.run(n_envs=2, steps=2, warmup=0, seed=0, nthread=1, substeps=10)
+    assert r["steps"] == 2 and r["physics_steps_per_s"] > 0
+    assert r["env_sim_s_per_s"] == pytest.approx(r["env_steps_per_s"] * 0.02)
+    assert r["physics_sim_s_per_s"] == pytest.approx(r["physics_steps_per_s"] * 0.02)
+    with pytest.raises(SystemExit):
+        throughput.main(["--substeps", "0"])
+    assert "--substeps must be >= 1, got 0" in capsys.readouterr().err
