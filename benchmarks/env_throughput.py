@@ -201,16 +201,18 @@ def main(argv: list[str] | None = None) -> None:
         ap.error(f"--nthread must be >= 1, got {args.nthread}")
     if args.substeps is not None and args.substeps < 1:
         ap.error(f"--substeps must be >= 1, got {args.substeps}")
-    substeps = default_config().n_substeps if args.substeps is None else args.substeps
+    base = default_config()
+    substeps = base.n_substeps if args.substeps is None else args.substeps
     load0 = os.getloadavg()
     cpu = cpu_model()
     print(f"load average {' '.join(f'{x:.2f}' for x in load0)} ({os.cpu_count()} CPUs: {cpu}) "
           "before", flush=True)  # fmt: skip
     probe0 = probe()
     print(f"{describe(probe0)} before", flush=True)
-    if substeps != default_config().n_substeps:
-        print(f"what-if: {substeps} substeps per env step ({1 / (0.002 * substeps):.4g} Hz policy; "
-              f"the shipped policy runs at {default_config().n_substeps})", flush=True)
+    if substeps != base.n_substeps:
+        hz = base.n_substeps / (base.control_dt * substeps)
+        print(f"what-if: {substeps} substeps per env step ({hz:.4g} Hz policy; the shipped policy "
+              f"runs at {base.n_substeps})", flush=True)
     rows = []
     for n in args.n_envs:
         rows.append(run(n, args.steps, args.warmup, args.seed, args.nthread, substeps))
