@@ -201,18 +201,19 @@ def main(argv: list[str] | None = None) -> None:
         ap.error(f"--nthread must be >= 1, got {args.nthread}")
     if args.substeps is not None and args.substeps < 1:
         ap.error(f"--substeps must be >= 1, got {args.substeps}")
-    base = default_config()
-    substeps = base.n_substeps if args.substeps is None else args.substeps
+    shipped, what_if = default_config(), default_config()
+    if args.substeps is not None:
+        what_if.n_substeps = args.substeps
+    substeps = what_if.n_substeps
     load0 = os.getloadavg()
     cpu = cpu_model()
     print(f"load average {' '.join(f'{x:.2f}' for x in load0)} ({os.cpu_count()} CPUs: {cpu}) "
           "before", flush=True)  # fmt: skip
     probe0 = probe()
     print(f"{describe(probe0)} before", flush=True)
-    if substeps != base.n_substeps:
-        hz = base.n_substeps / (base.control_dt * substeps)
-        print(f"what-if: {substeps} substeps per env step ({hz:.4g} Hz policy; the shipped policy "
-              f"runs at {base.n_substeps})", flush=True)
+    if substeps != shipped.n_substeps:
+        print(f"what-if: {substeps} substeps per env step ({1 / what_if.control_dt:.4g} Hz policy; "
+              f"the shipped policy runs at {shipped.n_substeps})", flush=True)
     rows = []
     for n in args.n_envs:
         rows.append(run(n, args.steps, args.warmup, args.seed, args.nthread, substeps))
