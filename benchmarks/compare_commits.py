@@ -27,15 +27,17 @@ REPO = Path(__file__).resolve().parents[1]
 
 
 def git(*args: str) -> str:
-    return subprocess.run(["git", "-C", str(REPO), *args], check=True, capture_output=True,
-                          text=True).stdout.strip()  # fmt: skip
+    return subprocess.run(
+        ["git", "-C", str(REPO), *args], check=True, capture_output=True, text=True
+    ).stdout.strip()
 
 
 def run(tree: Path, args: list[str], out: Path) -> dict:
     """One env_throughput.py run of the checkout `tree`; its JSON."""
     env = dict(os.environ)
-    env["PYTHONPATH"] = os.pathsep.join(str(p) for p in sorted((tree / "src").iterdir())
-                                        if p.is_dir())  # fmt: skip
+    env["PYTHONPATH"] = os.pathsep.join(
+        str(p) for p in sorted((tree / "src").iterdir()) if p.is_dir()
+    )
     cmd = [sys.executable, "benchmarks/env_throughput.py", *args, "--json", str(out)]
     res = subprocess.run(cmd, cwd=tree, env=env, capture_output=True, text=True)
     if res.returncode != 0:
@@ -75,26 +77,43 @@ def main(argv: list[str] | None = None) -> int:
         try:
             rows = []
             for rep in range(args.repeats):
-                got = {name: run(trees[name], bench, Path(tmp) / f"{name}_{rep}.json")
-                       for name in ("base", "head")}  # fmt: skip
+                got = {
+                    name: run(trees[name], bench, Path(tmp) / f"{name}_{rep}.json")
+                    for name in ("base", "head")
+                }
                 rows.append(got)
-                print(f"repeat {rep + 1}: base {revs['base'][:9]}, head {revs['head'][:9]}, "
-                      f"{got['head'].get('cpu_model', '?')}", flush=True)  # fmt: skip
+                print(
+                    f"repeat {rep + 1}: base {revs['base'][:9]}, head {revs['head'][:9]}, "
+                    f"{got['head'].get('cpu_model', '?')}",
+                    flush=True,
+                )
                 for name in ("base", "head"):  # runs of commits with benchmarks/machine_probe.py
                     if "probe_before" in got[name]:
                         probes = (got[name]["probe_before"], got[name]["probe_after"])
-                        print(f"  {name} run's machine probe, one core / both cores, fastest us: "
-                              + ", then ".join(f"{p['one_core_us'][0]:.1f} / "
-                                               f"{p['two_cores_us'][0]:.1f}" for p in probes)
-                              + " (before, after)", flush=True)  # fmt: skip
+                        print(
+                            f"  {name} run's machine probe, one core / both cores, fastest us: "
+                            + ", then ".join(
+                                f"{p['one_core_us'][0]:.1f} / {p['two_cores_us'][0]:.1f}"
+                                for p in probes
+                            )
+                            + " (before, after)",
+                            flush=True,
+                        )
                 for b, h in zip(got["base"]["runs"], got["head"]["runs"], strict=True):
-                    print(f"  N={b['n_envs']:4d}" + _pair("one process", b, h, "env_steps_per_s")
-                          + _pair("two workers", b, h, "workers_env_steps_per_s")
-                          + _pair("physics alone", b, h, "physics_steps_per_s")
-                          + f"; load {h['loadavg'][0]:.2f}", flush=True)  # fmt: skip
+                    print(
+                        f"  N={b['n_envs']:4d}"
+                        + _pair("one process", b, h, "env_steps_per_s")
+                        + _pair("two workers", b, h, "workers_env_steps_per_s")
+                        + _pair("physics alone", b, h, "physics_steps_per_s")
+                        + f"; load {h['loadavg'][0]:.2f}",
+                        flush=True,
+                    )
                     sb, sh = b["stage_us_per_env_step"], h["stage_us_per_env_step"]
-                    print("         us per env step (one process): " + ", ".join(
-                        f"{k} {sb[k]:.0f} -> {sh[k]:.0f}" for k in sb if k in sh), flush=True)
+                    print(
+                        "         us per env step (one process): "
+                        + ", ".join(f"{k} {sb[k]:.0f} -> {sh[k]:.0f}" for k in sb if k in sh),
+                        flush=True,
+                    )
         finally:
             for tree in trees.values():
                 git("worktree", "remove", "--force", str(tree))

@@ -126,8 +126,14 @@ def instrument(env: GraspVecEnv, timer: StageTimer, snapshots: list) -> Callable
     return undo
 
 
-def run(n_envs: int, steps: int, warmup: int, seed: int, nthread: int | None = None,
-        substeps: int | None = None) -> dict:
+def run(
+    n_envs: int,
+    steps: int,
+    warmup: int,
+    seed: int,
+    nthread: int | None = None,
+    substeps: int | None = None,
+) -> dict:
     cfg = default_config()
     if nthread is not None:
         cfg.nthread = nthread
@@ -167,15 +173,20 @@ def run(n_envs: int, steps: int, warmup: int, seed: int, nthread: int | None = N
     env_rate = n_envs * steps / wall
     phys_rate = n_envs * steps / physics_only
     return {
-        "n_envs": n_envs, "steps": steps, "resets": resets, "wall_s": wall,
-        "env_steps_per_s": env_rate, "physics_steps_per_s": phys_rate,
-        "env_sim_s_per_s": env_rate * dt, "physics_sim_s_per_s": phys_rate * dt,
+        "n_envs": n_envs,
+        "steps": steps,
+        "resets": resets,
+        "wall_s": wall,
+        "env_steps_per_s": env_rate,
+        "physics_steps_per_s": phys_rate,
+        "env_sim_s_per_s": env_rate * dt,
+        "physics_sim_s_per_s": phys_rate * dt,
         "ratio": env_rate / phys_rate,
         "stage_us_per_env_step": {k: v / (n_envs * steps) * 1e6 for k, v in stages.items()},
         "stage_fraction": {k: v / wall for k, v in stages.items()},
         "physics_only_us_per_env_step": physics_only / (n_envs * steps) * 1e6,
         "loadavg": list(os.getloadavg()),
-    }  # fmt: skip
+    }
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -185,13 +196,22 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--warmup", type=int, default=10, help="untimed vector steps first")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--json", type=Path, metavar="OUT", help="write the numbers here")
-    ap.add_argument("--no-workers", dest="workers", action="store_false",
-                    help="skip the two-worker form")
-    ap.add_argument("--nthread", type=int, default=None,
-                    help="MuJoCo threads of the one-process form (default: the config's, 2)")
-    ap.add_argument("--substeps", type=int, default=None,
-                    help="what-if: 2 ms PD substeps per env step, another policy rate (default: "
-                         "the config's 20, 25 Hz, which the shipped policy runs at)")
+    ap.add_argument(
+        "--no-workers", dest="workers", action="store_false", help="skip the two-worker form"
+    )
+    ap.add_argument(
+        "--nthread",
+        type=int,
+        default=None,
+        help="MuJoCo threads of the one-process form (default: the config's, 2)",
+    )
+    ap.add_argument(
+        "--substeps",
+        type=int,
+        default=None,
+        help="what-if: 2 ms PD substeps per env step, another policy rate (default: "
+        "the config's 20, 25 Hz, which the shipped policy runs at)",
+    )
     args = ap.parse_args(argv)
     if any(n < 1 for n in args.n_envs):
         ap.error("--n-envs: each count must be >= 1")
@@ -207,13 +227,18 @@ def main(argv: list[str] | None = None) -> None:
     substeps = what_if.n_substeps
     load0 = os.getloadavg()
     cpu = cpu_model()
-    print(f"load average {' '.join(f'{x:.2f}' for x in load0)} ({os.cpu_count()} CPUs: {cpu}) "
-          "before", flush=True)  # fmt: skip
+    print(
+        f"load average {' '.join(f'{x:.2f}' for x in load0)} ({os.cpu_count()} CPUs: {cpu}) before",
+        flush=True,
+    )
     probe0 = probe()
     print(f"{describe(probe0)} before", flush=True)
     if substeps != shipped.n_substeps:
-        print(f"what-if: {substeps} substeps per env step ({1 / what_if.control_dt:.4g} Hz policy; "
-              f"the shipped policy runs at {shipped.n_substeps})", flush=True)
+        print(
+            f"what-if: {substeps} substeps per env step ({1 / what_if.control_dt:.4g} Hz policy; "
+            f"the shipped policy runs at {shipped.n_substeps})",
+            flush=True,
+        )
     rows = []
     for n in args.n_envs:
         rows.append(run(n, args.steps, args.warmup, args.seed, args.nthread, substeps))
@@ -224,46 +249,67 @@ def main(argv: list[str] | None = None) -> None:
             )
             r["workers_ratio"] = r["workers_env_steps_per_s"] / r["physics_steps_per_s"]
             r["workers_loadavg"] = list(os.getloadavg())
-        print(f"  N={n}: {r['steps']} steps in {r['wall_s']:.1f} s, {r['resets']} resets, "
-              f"load {' '.join(f'{x:.2f}' for x in r['loadavg'])}", flush=True)  # fmt: skip
+        print(
+            f"  N={n}: {r['steps']} steps in {r['wall_s']:.1f} s, {r['resets']} resets, "
+            f"load {' '.join(f'{x:.2f}' for x in r['loadavg'])}",
+            flush=True,
+        )
 
     print("\nThroughput (env-steps/s = N x vector steps/s; sim-s/s = simulated s per wall s)")
-    print(f"{'N':>3s} {'env steps/s':>11s} {'sim-s/s':>8s} {'physics steps/s':>15s} "
-          f"{'sim-s/s':>8s} {'env/physics':>11s} {'load 1 min':>10s}")  # fmt: skip
+    print(
+        f"{'N':>3s} {'env steps/s':>11s} {'sim-s/s':>8s} {'physics steps/s':>15s} "
+        f"{'sim-s/s':>8s} {'env/physics':>11s} {'load 1 min':>10s}"
+    )
     for r in rows:
-        print(f"{r['n_envs']:3d} {r['env_steps_per_s']:11.0f} {r['env_sim_s_per_s']:8.2f} "
-              f"{r['physics_steps_per_s']:15.0f} {r['physics_sim_s_per_s']:8.2f} "
-              f"{r['ratio']:11.2f} {r['loadavg'][0]:10.2f}")  # fmt: skip
+        print(
+            f"{r['n_envs']:3d} {r['env_steps_per_s']:11.0f} {r['env_sim_s_per_s']:8.2f} "
+            f"{r['physics_steps_per_s']:15.0f} {r['physics_sim_s_per_s']:8.2f} "
+            f"{r['ratio']:11.2f} {r['loadavg'][0]:10.2f}"
+        )
     two = [r for r in rows if "workers_env_steps_per_s" in r]
     if two:
         print("\nTwo worker processes (ParallelVecEnv, one MuJoCo thread each), the same N envs")
-        print(f"{'N':>3s} {'env steps/s':>11s} {'sim-s/s':>8s} {'vs physics alone':>16s} "
-              f"{'vs one process':>14s} {'load 1 min':>10s}")  # fmt: skip
+        print(
+            f"{'N':>3s} {'env steps/s':>11s} {'sim-s/s':>8s} {'vs physics alone':>16s} "
+            f"{'vs one process':>14s} {'load 1 min':>10s}"
+        )
         for r in two:
             w = r["workers_env_steps_per_s"]
             sim_s = w * r["env_sim_s_per_s"] / r["env_steps_per_s"]
-            print(f"{r['n_envs']:3d} {w:11.0f} {sim_s:8.2f} {r['workers_ratio']:16.2f}"
-                  f" {w / r['env_steps_per_s']:14.2f} "
-                  f"{r['workers_loadavg'][0]:10.2f}")  # fmt: skip
+            print(
+                f"{r['n_envs']:3d} {w:11.0f} {sim_s:8.2f} {r['workers_ratio']:16.2f}"
+                f" {w / r['env_steps_per_s']:14.2f} "
+                f"{r['workers_loadavg'][0]:10.2f}"
+            )
     names = list(rows[0]["stage_us_per_env_step"])
     print("\nPer-stage cost, microseconds per env step (share of env.step time)")
     print(f"{'stage':12s}" + "".join(f"{'N=' + str(r['n_envs']):>16s}" for r in rows))
     for k in names:
-        cells = [f"{r['stage_us_per_env_step'][k]:9.0f} ({r['stage_fraction'][k]:4.0%})"
-                 for r in rows]  # fmt: skip
+        cells = [
+            f"{r['stage_us_per_env_step'][k]:9.0f} ({r['stage_fraction'][k]:4.0%})" for r in rows
+        ]
         print(f"{k:12s}" + "".join(cells))
     print(f"{'total':12s}" + "".join(f"{1e6 / r['env_steps_per_s']:9.0f}{'':7s}" for r in rows))
-    print(f"{'phys. alone':12s}" + "".join(
-        f"{r['physics_only_us_per_env_step']:9.0f}{'':7s}" for r in rows))  # fmt: skip
+    print(
+        f"{'phys. alone':12s}"
+        + "".join(f"{r['physics_only_us_per_env_step']:9.0f}{'':7s}" for r in rows)
+    )
     load1 = os.getloadavg()
     probe1 = probe()
     print(f"\nload average {' '.join(f'{x:.2f}' for x in load1)} after")
     print(f"{describe(probe1)} after")
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)
-        out = {"load_before": list(load0), "load_after": list(load1), "cpus": os.cpu_count(),
-               "cpu_model": cpu, "probe_before": probe0, "probe_after": probe1,
-               "n_substeps": substeps, "runs": rows}  # fmt: skip
+        out = {
+            "load_before": list(load0),
+            "load_after": list(load1),
+            "cpus": os.cpu_count(),
+            "cpu_model": cpu,
+            "probe_before": probe0,
+            "probe_after": probe1,
+            "n_substeps": substeps,
+            "runs": rows,
+        }
         args.json.write_text(json.dumps(out, indent=2) + "\n")
         print(f"wrote {args.json}")
 

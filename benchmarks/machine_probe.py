@@ -76,8 +76,10 @@ def probe(repeats: int = 15) -> dict:
 
 def describe(p: dict) -> str:
     (a, b), (c, d) = p["one_core_us"], p["two_cores_us"]
-    return (f"machine probe (mj_step of one fixed state, fastest / median us): one core "
-            f"{a:.1f} / {b:.1f}, both cores at once {c:.1f} / {d:.1f}")
+    return (
+        f"machine probe (mj_step of one fixed state, fastest / median us): one core "
+        f"{a:.1f} / {b:.1f}, both cores at once {c:.1f} / {d:.1f}"
+    )
 
 
 def main(argv: list[str] | None = None) -> int:

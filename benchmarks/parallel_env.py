@@ -17,8 +17,9 @@ import time
 import numpy as np
 
 
-def rate(kind: str, n_envs: int, steps: int, warmup: int, seed: int = 0,
-         substeps: int | None = None) -> float:
+def rate(
+    kind: str, n_envs: int, steps: int, warmup: int, seed: int = 0, substeps: int | None = None
+) -> float:
     """Env steps/s of `steps` timed vector steps (the scripted policy's time included);
     substeps: PD substeps per env step (default: the config's)."""
     from grasp_learning.config import default_config
@@ -29,8 +30,11 @@ def rate(kind: str, n_envs: int, steps: int, warmup: int, seed: int = 0,
     cfg = default_config()
     if substeps is not None:
         cfg.n_substeps = substeps
-    env = GraspVecEnv(n_envs, cfg, seed=seed) if kind == "one process" else \
-        ParallelVecEnv(n_envs, cfg, seed=seed, n_workers=2)  # fmt: skip
+    env = (
+        GraspVecEnv(n_envs, cfg, seed=seed)
+        if kind == "one process"
+        else ParallelVecEnv(n_envs, cfg, seed=seed, n_workers=2)
+    )
     try:
         policy = ScriptedPolicy(n_envs, scale=cfg.action)
         obs = env.reset()
@@ -56,17 +60,24 @@ def main(argv: list[str] | None = None) -> int:
         ap.error(f"--n-envs must be even and >= 2, got {args.n_envs}")
     if args.steps < 1 or args.repeats < 1 or args.warmup < 0:
         ap.error("--steps and --repeats must be >= 1, --warmup >= 0")
-    print(f"load average {os.getloadavg()[0]:.2f} ({os.cpu_count()} CPUs) before; "
-          f"{args.n_envs} envs x {args.steps} steps", flush=True)  # fmt: skip
+    print(
+        f"load average {os.getloadavg()[0]:.2f} ({os.cpu_count()} CPUs) before; "
+        f"{args.n_envs} envs x {args.steps} steps",
+        flush=True,
+    )
     got: dict[str, list[float]] = {"one process": [], "two workers": []}
     for _ in range(args.repeats):
         for kind in got:
             got[kind].append(rate(kind, args.n_envs, args.steps, args.warmup))
-            print(f"  {kind:12s} {got[kind][-1]:7.0f} env steps/s "
-                  f"(load {os.getloadavg()[0]:.2f})", flush=True)  # fmt: skip
+            print(
+                f"  {kind:12s} {got[kind][-1]:7.0f} env steps/s (load {os.getloadavg()[0]:.2f})",
+                flush=True,
+            )
     one, two = (float(np.median(v)) for v in got.values())
-    print(f"median: one process {one:.0f}, two workers {two:.0f} env steps/s; "
-          f"two workers / one process {two / one:.2f}")
+    print(
+        f"median: one process {one:.0f}, two workers {two:.0f} env steps/s; "
+        f"two workers / one process {two / one:.2f}"
+    )
     return 0
 
 

@@ -60,10 +60,13 @@ def multi_contact_off(m: mujoco.MjModel) -> None:
 
 Patch = Callable[[mujoco.MjModel], None]
 VARIANTS: dict[str, Patch | None] = {
-    "default (as simulated)": None, "hand condim 3": hand_condim(3),
-    "hand condim 4": hand_condim(4), "solver tolerance 1e-6": solver(tolerance=1e-6),
-    "solver iterations 10": solver(iterations=10), "multi-contact off": multi_contact_off,
-}  # fmt: skip
+    "default (as simulated)": None,
+    "hand condim 3": hand_condim(3),
+    "hand condim 4": hand_condim(4),
+    "solver tolerance 1e-6": solver(tolerance=1e-6),
+    "solver iterations 10": solver(iterations=10),
+    "multi-contact off": multi_contact_off,
+}
 
 
 @contextmanager
@@ -116,8 +119,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--n-envs", type=int, default=128)
     ap.add_argument("--steps", type=int, default=200, help="vector steps per variant (200 = 8 s)")
     ap.add_argument("--repeats", type=int, default=2)
-    ap.add_argument("--eval", metavar="VARIANT", choices=list(VARIANTS),
-                    help="run grasp_eval with the arguments after -- on this variant")
+    ap.add_argument(
+        "--eval",
+        metavar="VARIANT",
+        choices=list(VARIANTS),
+        help="run grasp_eval with the arguments after -- on this variant",
+    )
     args = ap.parse_args(argv[:split])
     if args.eval is not None:
         from grasp_learning import evaluate

@@ -28,11 +28,15 @@ from grasp_learning.env import GraspVecEnv
 from grasp_policy_node.scripted import ScriptedPolicy
 
 STAGES = {
-    "kinematics": "mjTIMER_POS_KINEMATICS", "inertia": "mjTIMER_POS_INERTIA",
-    "collision": "mjTIMER_POS_COLLISION", "make rows": "mjTIMER_POS_MAKE",
-    "solver": "mjTIMER_CONSTRAINT", "velocity": "mjTIMER_VELOCITY",
-    "actuation": "mjTIMER_ACTUATION", "advance": "mjTIMER_ADVANCE",
-}  # fmt: skip
+    "kinematics": "mjTIMER_POS_KINEMATICS",
+    "inertia": "mjTIMER_POS_INERTIA",
+    "collision": "mjTIMER_POS_COLLISION",
+    "make rows": "mjTIMER_POS_MAKE",
+    "solver": "mjTIMER_CONSTRAINT",
+    "velocity": "mjTIMER_VELOCITY",
+    "actuation": "mjTIMER_ACTUATION",
+    "advance": "mjTIMER_ADVANCE",
+}
 VARIANTS = ("default", "sensors off", "multiccd off", "round condim 4", "sleep on")
 
 
@@ -100,10 +104,14 @@ def main() -> None:
             samples[phase] = [env.sim.get_data(e) for e in range(4)]
     names = [s.name for s in env.specs]
     for phase, datas in samples.items():
-        print(f"\n{phase} (policy step {args.reach_step if phase == 'reach' else args.grasp_step}),"
-              " microseconds per substep")  # fmt: skip
-        print(f"{'object':22s} {'variant':15s} {'total':>6s} {'ncon':>5s} {'rows':>5s} "
-              + " ".join(f"{k:>10s}" for k in STAGES))  # fmt: skip
+        print(
+            f"\n{phase} (policy step {args.reach_step if phase == 'reach' else args.grasp_step}),"
+            " microseconds per substep"
+        )
+        print(
+            f"{'object':22s} {'variant':15s} {'total':>6s} {'ncon':>5s} {'rows':>5s} "
+            + " ".join(f"{k:>10s}" for k in STAGES)
+        )
         for e, d in enumerate(datas):
             base = None
             runs = {v: [] for v in VARIANTS}
@@ -114,9 +122,12 @@ def main() -> None:
                 r = min(runs[v], key=lambda x: x["total"])
                 base = base or r["total"]
                 rel = "" if v == "default" else f"  ({r['total'] / base:.2f} of default)"
-                print(f"{names[env.sim.active[e]][:22]:22s} {v:15s} {r['total']:6.1f} "
-                      f"{r['ncon']:5.1f} {r['nefc']:5.0f} "
-                      + " ".join(f"{r[k]:10.1f}" for k in STAGES) + rel)  # fmt: skip
+                print(
+                    f"{names[env.sim.active[e]][:22]:22s} {v:15s} {r['total']:6.1f} "
+                    f"{r['ncon']:5.1f} {r['nefc']:5.0f} "
+                    + " ".join(f"{r[k]:10.1f}" for k in STAGES)
+                    + rel
+                )
     print(f"\nload average {' '.join(f'{x:.2f}' for x in os.getloadavg())} after")
 
 

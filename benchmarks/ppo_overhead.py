@@ -136,11 +136,18 @@ def main() -> None:
     args = ap.parse_args()
     if min(args.n_envs, args.n_steps, args.iterations, args.repeats) < 1:
         ap.error("--n-envs, --n-steps, --iterations and --repeats must be >= 1")
-    cfg = TrainConfig(n_envs=args.n_envs, n_steps=args.n_steps, n_workers=1,
-                      batch_size=min(512, args.n_envs * args.n_steps))  # fmt: skip
+    cfg = TrainConfig(
+        n_envs=args.n_envs,
+        n_steps=args.n_steps,
+        n_workers=1,
+        batch_size=min(512, args.n_envs * args.n_steps),
+    )
     torch.set_num_threads(cfg.torch_threads)
-    print(f"load average {os.getloadavg()[0]:.2f} ({os.cpu_count()} CPUs) before; {args.n_envs} "
-          f"envs x {args.n_steps} steps, {cfg.n_epochs} epochs of {cfg.batch_size}", flush=True)
+    print(
+        f"load average {os.getloadavg()[0]:.2f} ({os.cpu_count()} CPUs) before; {args.n_envs} "
+        f"envs x {args.n_steps} steps, {cfg.n_epochs} epochs of {cfg.batch_size}",
+        flush=True,
+    )
     sb3, lean = [], []
     for _ in range(args.repeats):
         sb3.append(sb3_rate(cfg, args.iterations))

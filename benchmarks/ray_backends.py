@@ -83,8 +83,10 @@ def main() -> None:
     print(f"  MuJoCo, hand + ground   {t_hg * 1e3:7.2f} ms")
     print(f"  Embree, object mesh     {t_em * 1e3:7.2f} ms")
     print(f"  hybrid / MuJoCo         {(t_hg + t_em) / t_all:7.2f}")
-    print(f"  same first hit: {same.mean() * 100:.2f} % of rays; max depth difference "
-          f"{np.abs(hybrid_d - d_all)[both].max():.2e} m")  # fmt: skip
+    print(
+        f"  same first hit: {same.mean() * 100:.2f} % of rays; max depth difference "
+        f"{np.abs(hybrid_d - d_all)[both].max():.2e} m"
+    )
     print(f"load average {os.getloadavg()[0]:.2f} after")
 
 

@@ -102,8 +102,9 @@ class Observer:
         self.cmd: dict[int, float] = {}
         self.sizes: list[int] = []
         n = client.node
-        n.create_subscription(PointCloud2, contract.CAMERA_POINTS[0], self._on_cloud,
-                              qos.SENSOR_QOS)  # fmt: skip
+        n.create_subscription(
+            PointCloud2, contract.CAMERA_POINTS[0], self._on_cloud, qos.SENSOR_QOS
+        )
         n.create_subscription(JointState, contract.COMMAND, self._on_cmd, qos.COMMAND_QOS)
 
     def _on_cloud(self, msg) -> None:
@@ -133,8 +134,7 @@ class Observer:
 def _stats(ms: np.ndarray) -> str:
     if len(ms) == 0:
         return "no samples"
-    return (f"median {np.median(ms):6.2f} ms, p99 {np.percentile(ms, 99):6.2f} ms, "
-            f"n = {len(ms)}")  # fmt: skip
+    return f"median {np.median(ms):6.2f} ms, p99 {np.percentile(ms, 99):6.2f} ms, n = {len(ms)}"
 
 
 def set_rtf(client, value: float) -> None:
@@ -144,8 +144,11 @@ def set_rtf(client, value: float) -> None:
     cli = client.node.create_client(SetParameters, "/sim_node/set_parameters")
     assert cli.wait_for_service(timeout_sec=10.0)
     done = threading.Event()
-    fut = cli.call_async(SetParameters.Request(
-        parameters=[Parameter("real_time_factor", value=float(value)).to_parameter_msg()]))
+    fut = cli.call_async(
+        SetParameters.Request(
+            parameters=[Parameter("real_time_factor", value=float(value)).to_parameter_msg()]
+        )
+    )
     fut.add_done_callback(lambda _: done.set())
     assert done.wait(10.0) and fut.result().results[0].successful
     client.node.destroy_client(cli)
@@ -158,6 +161,7 @@ def run_stack(domain: int, seconds: float, overrides: dict) -> dict:
     children = [start_node(exe, domain, PARAMS, ov, keep=200) for exe, ov in overrides.items()]
     client = StackClient(domain_id=domain, name="latency_bench")
     try:
+
         def alive() -> None:
             for c in children:
                 if c.returncode is not None:
@@ -224,17 +228,23 @@ def run_bare(domain: int, seconds: float, points: int) -> np.ndarray:
 
     env = dict(os.environ)
     env.pop("_ROS_WHEELS_BOOTSTRAP_COMPLETE", None)
-    procs = [subprocess.Popen([sys.executable, __file__, "--relay", role, "--domain-id",
-                               str(domain)], env=env)  # fmt: skip
-             for role in ("perception", "policy")]
+    procs = [
+        subprocess.Popen(
+            [sys.executable, __file__, "--relay", role, "--domain-id", str(domain)], env=env
+        )
+        for role in ("perception", "policy")
+    ]
     client = StackClient(domain_id=domain, name="bare_bench")
     try:
         obs = Observer(client)
-        pubs = [client.node.create_publisher(PointCloud2, t, qos.SENSOR_QOS)
-                for t in contract.CAMERA_POINTS]  # fmt: skip
+        pubs = [
+            client.node.create_publisher(PointCloud2, t, qos.SENSOR_QOS)
+            for t in contract.CAMERA_POINTS
+        ]
         deadline = time.monotonic() + 30
-        while client.node.count_publishers(contract.COMMAND) < 1 or \
-                any(p.get_subscription_count() < 1 for p in pubs):  # fmt: skip
+        while client.node.count_publishers(contract.COMMAND) < 1 or any(
+            p.get_subscription_count() < 1 for p in pubs
+        ):
             if time.monotonic() > deadline:
                 raise RuntimeError("bare relays did not come up")
             time.sleep(0.05)
@@ -261,8 +271,10 @@ def run_bare(domain: int, seconds: float, points: int) -> np.ndarray:
             try:
                 p.wait(timeout=10)
             except subprocess.TimeoutExpired:  # rclpy's shutdown can hang: the numbers are in
-                print(f"a bare relay did not stop within 10 s of SIGTERM: killed ({p.args[-3]})",
-                      file=sys.stderr)  # fmt: skip
+                print(
+                    f"a bare relay did not stop within 10 s of SIGTERM: killed ({p.args[-3]})",
+                    file=sys.stderr,
+                )
                 p.kill()
                 p.wait()
 
@@ -273,8 +285,12 @@ def main() -> int:
     ap.add_argument("--domain-id", type=int, default=89)
     ap.add_argument("--relay", choices=("perception", "policy"), help=argparse.SUPPRESS)
     ap.add_argument("--json", type=Path, default=None, help="also write the numbers here")
-    ap.add_argument("--policy", choices=("learned", "scripted"), default="learned",
-                    help="the policy node's policy (learned: models/ppo_grasp)")  # fmt: skip
+    ap.add_argument(
+        "--policy",
+        choices=("learned", "scripted"),
+        default="learned",
+        help="the policy node's policy (learned: models/ppo_grasp)",
+    )
     args = ap.parse_args()
     if args.relay:
         return relay(args.relay, args.domain_id)
@@ -284,10 +300,14 @@ def main() -> int:
     pol = [f"policy:={args.policy}", f"model_dir:={model}"]
     _ros_setup(args.domain_id)
     load0 = os.getloadavg()
-    print(f"load average before: {load0[0]:.2f} {load0[1]:.2f} {load0[2]:.2f} "
-          f"({os.cpu_count()} CPUs)")  # fmt: skip
-    free = {"sim_node": ["lockstep:=false", "lockstep_on_command:=false", "real_time_factor:=1.0"],
-            "perception_node": [], "policy_node": pol}  # fmt: skip
+    print(
+        f"load average before: {load0[0]:.2f} {load0[1]:.2f} {load0[2]:.2f} ({os.cpu_count()} CPUs)"
+    )
+    free = {
+        "sim_node": ["lockstep:=false", "lockstep_on_command:=false", "real_time_factor:=1.0"],
+        "perception_node": [],
+        "policy_node": pol,
+    }
     res = run_stack(args.domain_id, args.seconds, free)
     bare = run_bare(args.domain_id, args.seconds, res["cloud_points"])
     lock = {"sim_node": ["real_time_factor:=0.0"], "perception_node": [], "policy_node": pol}
@@ -295,38 +315,60 @@ def main() -> int:
     load1 = os.getloadavg()
 
     stack_ms = res["latency_ms"]
-    print(f"\ncloud (camera_1, {res['cloud_points']} points) -> command, free-running at real "
-          "time:")  # fmt: skip
+    print(
+        f"\ncloud (camera_1, {res['cloud_points']} points) -> command, free-running at real time:"
+    )
     print(f"  stack:       {_stats(stack_ms)} ({len(stack_ms)}/{res['clouds']} clouds answered)")
     print(f"  bare rclpy:  {_stats(bare)}")
     if len(stack_ms) and len(bare):
-        print(f"  ratio stack / bare: median {np.median(stack_ms) / np.median(bare):.1f}x, "
-              f"p99 {np.percentile(stack_ms, 99) / np.percentile(bare, 99):.1f}x")
+        print(
+            f"  ratio stack / bare: median {np.median(stack_ms) / np.median(bare):.1f}x, "
+            f"p99 {np.percentile(stack_ms, 99) / np.percentile(bare, 99):.1f}x"
+        )
     st = res["stats"]
     if "perception_node" in st:
         p = st["perception_node"]
-        print(f"  perception core: median {p['process_ms_median']:.2f} ms per frame "
-              f"(max {p['process_ms_max']:.2f})")  # fmt: skip
+        print(
+            f"  perception core: median {p['process_ms_median']:.2f} ms per frame "
+            f"(max {p['process_ms_max']:.2f})"
+        )
     if "policy_node" in st:
         p = st["policy_node"]
         print(f"  policy ({args.policy}): median {p['infer_ms_median']:.3f} ms per observation")
     print("\nreal-time factor:")
     print(f"  lockstep on commands, uncapped (every cloud answered): {rtf_lock:.2f}")
     for rtf, (share, n) in res["answered"].items():
-        print(f"  free-running at {rtf:g}x: {share * 100:5.1f} % of {n} clouds answered within "
-              "one control period")  # fmt: skip
+        print(
+            f"  free-running at {rtf:g}x: {share * 100:5.1f} % of {n} clouds answered within "
+            "one control period"
+        )
     print(f"\nload average after: {load1[0]:.2f} {load1[1]:.2f} {load1[2]:.2f}")
     if args.json:
-        args.json.write_text(json.dumps({
-            "stack_ms": {"median": float(np.median(stack_ms)),
-                         "p99": float(np.percentile(stack_ms, 99))} if len(stack_ms) else None,
-            "bare_ms": {"median": float(np.median(bare)),
-                        "p99": float(np.percentile(bare, 99))} if len(bare) else None,
-            "rtf_lockstep": rtf_lock,
-            "answered": {str(k): v[0] for k, v in res["answered"].items()},
-            "load_before": load0, "load_after": load1, "cloud_points": res["cloud_points"],
-            "policy": args.policy,
-        }, indent=2))  # fmt: skip
+        args.json.write_text(
+            json.dumps(
+                {
+                    "stack_ms": {
+                        "median": float(np.median(stack_ms)),
+                        "p99": float(np.percentile(stack_ms, 99)),
+                    }
+                    if len(stack_ms)
+                    else None,
+                    "bare_ms": {
+                        "median": float(np.median(bare)),
+                        "p99": float(np.percentile(bare, 99)),
+                    }
+                    if len(bare)
+                    else None,
+                    "rtf_lockstep": rtf_lock,
+                    "answered": {str(k): v[0] for k, v in res["answered"].items()},
+                    "load_before": load0,
+                    "load_after": load1,
+                    "cloud_points": res["cloud_points"],
+                    "policy": args.policy,
+                },
+                indent=2,
+            )
+        )
     return 0
 
 

@@ -52,8 +52,9 @@ def contact_scenes(n_envs: int, seed: int = 0) -> tuple[GraspSim, np.ndarray]:
     return sim, targets
 
 
-def best_block(restore: Callable[[], None], step: Callable[[], None], steps: int,
-               min_time: float) -> float:  # fmt: skip
+def best_block(
+    restore: Callable[[], None], step: Callable[[], None], steps: int, min_time: float
+) -> float:
     """Best seconds per step over blocks of `steps` steps from the snapshot (>= 3 blocks)."""
     best, total, blocks = np.inf, 0.0, 0
     while blocks < 3 or total < min_time:
@@ -124,8 +125,9 @@ def bench_cameras(sim: GraspSim, min_time: float) -> dict:
     rot = quat_to_mat(quat)
     lo = np.array([sim.objects[i].bound_lo for i in sim.active])
     hi = np.array([sim.objects[i].bound_hi for i in sim.active])
-    roi = [rig.dirs_world[c][rig.roi_pixels(c, pos, rot, lo, hi)[0]]
-           for c in range(len(rig.cameras))]  # fmt: skip
+    roi = [
+        rig.dirs_world[c][rig.roi_pixels(c, pos, rot, lo, hi)[0]] for c in range(len(rig.cameras))
+    ]
 
     def bare_roi() -> None:
         for c, vec in enumerate(roi):
@@ -163,35 +165,47 @@ def main() -> None:
     for e in args.envs:
         sim, _ = contact_scenes(e)
         touching = int((sim.contacts().links >= 1).sum())
-        phys[e] = {**bench_physics(sim, args.min_time), "touching": touching,
-                   "nthread": sim.batch.nthread, "control_dt": sim.control_dt}  # fmt: skip
+        phys[e] = {
+            **bench_physics(sim, args.min_time),
+            "touching": touching,
+            "nthread": sim.batch.nthread,
+            "control_dt": sim.control_dt,
+        }
         cams[e] = bench_cameras(sim, args.min_time)
         print(f"  E={e:<3d} done, load {load()}", flush=True)
 
     print("\nPhysics: one control step (20 substeps of 2 ms) of all E envs; hand in contact")
-    print(f"{'E':>3s} {'touch':>5s} {'thr':>3s} {'env-steps/s':>11s} {'substeps/s':>10s} "
-          f"{'sim-s/s':>8s} {'vs Batch':>8s} {'vs mj_step':>10s} {'Batch sim-s/s':>13s} "
-          f"{'mj_step sim-s/s':>15s} {'same':>4s}")  # fmt: skip
+    print(
+        f"{'E':>3s} {'touch':>5s} {'thr':>3s} {'env-steps/s':>11s} {'substeps/s':>10s} "
+        f"{'sim-s/s':>8s} {'vs Batch':>8s} {'vs mj_step':>10s} {'Batch sim-s/s':>13s} "
+        f"{'mj_step sim-s/s':>15s} {'same':>4s}"
+    )
     for e, r in phys.items():
         rate = e / r["graspsim"]
         sims = rate * r["control_dt"]
-        print(f"{e:3d} {r['touching']:>2d}/{e:<2d} {r['nthread']:3d} {rate:11.0f} "
-              f"{rate * 20:10.0f} {sims:8.2f} {r['batch'] / r['graspsim']:8.2f} "
-              f"{r['mj_step'] / r['graspsim']:10.2f} {e * r['control_dt'] / r['batch']:13.2f} "
-              f"{e * r['control_dt'] / r['mj_step']:15.2f} "
-              f"{'yes' if r['identical'] else 'NO':>4s}")  # fmt: skip
+        print(
+            f"{e:3d} {r['touching']:>2d}/{e:<2d} {r['nthread']:3d} {rate:11.0f} "
+            f"{rate * 20:10.0f} {sims:8.2f} {r['batch'] / r['graspsim']:8.2f} "
+            f"{r['mj_step'] / r['graspsim']:10.2f} {e * r['control_dt'] / r['batch']:13.2f} "
+            f"{e * r['control_dt'] / r['mj_step']:15.2f} "
+            f"{'yes' if r['identical'] else 'NO':>4s}"
+        )
     print("  vs X = X's time / GraspSim's time (1.0 = no overhead; mj_step is one thread)")
 
     print("\nCameras: both cameras, microseconds per env-step (rays per env in brackets)")
-    print(f"{'E':>3s} {'cast ROI':>14s} {'bare ray':>9s} {'ratio':>6s} {'cast full':>16s} "
-          f"{'bare ray':>9s} {'ratio':>6s} {'ROI/physics':>11s}")  # fmt: skip
+    print(
+        f"{'E':>3s} {'cast ROI':>14s} {'bare ray':>9s} {'ratio':>6s} {'cast full':>16s} "
+        f"{'bare ray':>9s} {'ratio':>6s} {'ROI/physics':>11s}"
+    )
     for e, c in cams.items():
         us = {k: c[k] / e * 1e6 for k in ("cast_roi", "bare_roi", "cast_full", "bare_full")}
         phys_us = phys[e]["graspsim"] / e * 1e6
-        print(f"{e:3d} {us['cast_roi']:7.0f} [{c['roi_rays']:4d}] {us['bare_roi']:9.0f} "
-              f"{c['cast_roi'] / c['bare_roi']:6.2f} {us['cast_full']:7.0f} [{c['full_rays']:5d}] "
-              f"{us['bare_full']:9.0f} {c['cast_full'] / c['bare_full']:6.2f} "
-              f"{us['cast_roi'] / phys_us:11.2f}")  # fmt: skip
+        print(
+            f"{e:3d} {us['cast_roi']:7.0f} [{c['roi_rays']:4d}] {us['bare_roi']:9.0f} "
+            f"{c['cast_roi'] / c['bare_roi']:6.2f} {us['cast_full']:7.0f} [{c['full_rays']:5d}] "
+            f"{us['bare_full']:9.0f} {c['cast_full'] / c['bare_full']:6.2f} "
+            f"{us['cast_roi'] / phys_us:11.2f}"
+        )
     print("  ratio = GraspSim.cast time / bare Batch.ray time for the same rays")
     print(f"\nload average {load()} after")
 

@@ -25,8 +25,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--model", default="models/ppo_grasp")
     ap.add_argument("--steps", type=int, nargs="+", default=[0, 4], help="back-off lengths K")
     ap.add_argument("--trials", type=int, default=5, help="trials per object")
-    ap.add_argument("--first-trial", type=int, default=100,
-                    help="first trial index (100: apart from the gate's 0-4)")
+    ap.add_argument(
+        "--first-trial",
+        type=int,
+        default=100,
+        help="first trial index (100: apart from the gate's 0-4)",
+    )
     ap.add_argument("--objects", nargs="+", default=list(TRAINING))
     args = ap.parse_args(argv)
     if min(args.steps) < 0 or args.trials < 1:
@@ -34,17 +38,27 @@ def main(argv: list[str] | None = None) -> int:
     cfg = load_env_config(None, read_card(args.model))
     specs = resolve_objects(args.objects)
     indices = range(args.first_trial, args.first_trial + args.trials)
-    print(f"{args.model}: close-fingers trials {indices[0]}-{indices[-1]} of "
-          f"{', '.join(s.name for s in specs)}")
+    print(
+        f"{args.model}: close-fingers trials {indices[0]}-{indices[-1]} of "
+        f"{', '.join(s.name for s in specs)}"
+    )
     for k in args.steps:
         res = []
         for spec in specs:
-            res += trial.run_trials(BackoffExpert(LearnedPolicy(args.model), k), spec,
-                                    "close_fingers", indices, config=cfg)  # fmt: skip
+            res += trial.run_trials(
+                BackoffExpert(LearnedPolicy(args.model), k),
+                spec,
+                "close_fingers",
+                indices,
+                config=cfg,
+            )
         s = trial.summarize(res)
-        print(f"K={k:2d} ({0.04 * k:.2f} s): lift {s['success_rate']:.0%}, recovered "
-              f"{s['recovered_fraction']:.0%}, clean {s['clean_reopen_success']:.0%}, "
-              f"any outer contact {s['outer_contact_fraction']:.0%}", flush=True)
+        print(
+            f"K={k:2d} ({0.04 * k:.2f} s): lift {s['success_rate']:.0%}, recovered "
+            f"{s['recovered_fraction']:.0%}, clean {s['clean_reopen_success']:.0%}, "
+            f"any outer contact {s['outer_contact_fraction']:.0%}",
+            flush=True,
+        )
     return 0
 
 

@@ -40,8 +40,11 @@ def lags(policy: LearnedPolicy, spec, cfg: EnvConfig, trials: int) -> np.ndarray
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--model", default="models/ppo_grasp")
-    ap.add_argument("--objects", nargs="+", default=["017_orange", "056_tennis_ball",
-                                                     "055_baseball", "013_apple"])  # fmt: skip
+    ap.add_argument(
+        "--objects",
+        nargs="+",
+        default=["017_orange", "056_tennis_ball", "055_baseball", "013_apple"],
+    )
     ap.add_argument("--trials", type=int, default=10, help="static trials per object (0..n-1)")
     ap.add_argument("--lift-seconds", type=float, default=4.0, help="length of the lift phase")
     args = ap.parse_args(argv)
@@ -49,14 +52,17 @@ def main(argv: list[str] | None = None) -> int:
         ap.error("--trials must be >= 1 and --lift-seconds > 0")
     base = load_env_config(None, read_card(args.model)).to_dict()
     policy = LearnedPolicy(args.model)
-    print(f"policy {args.model}; {args.lift_seconds:g} s lift phase; carried = lag < "
-          f"{CARRIED_LAG * 100:g} cm; trials 0-{args.trials - 1} of the static task")  # fmt: skip
+    print(
+        f"policy {args.model}; {args.lift_seconds:g} s lift phase; carried = lag < "
+        f"{CARRIED_LAG * 100:g} cm; trials 0-{args.trials - 1} of the static task"
+    )
     print(f"{'object':22s} {'acting':>8s} {'frozen':>8s}")
     for spec in resolve_objects(args.objects):
         row = []
         for frozen in (False, True):
-            cfg = EnvConfig.from_dict({**base, "lift_seconds": args.lift_seconds,
-                                       "lift_frozen": frozen})  # fmt: skip
+            cfg = EnvConfig.from_dict(
+                {**base, "lift_seconds": args.lift_seconds, "lift_frozen": frozen}
+            )
             row.append(int((lags(policy, spec, cfg, args.trials) < CARRIED_LAG).sum()))
         print(f"{spec.name:22s} {row[0]:>5d}/{args.trials} {row[1]:>5d}/{args.trials}")
     return 0

@@ -42,21 +42,35 @@ def probe(spec, f3_targets: list[float], offsets: list[float], gap: float) -> li
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("objects", nargs="+", help="YCB names, cube, or meshes/variants")
-    ap.add_argument("--f3", type=float, nargs="+", default=[0.0, 0.8, 1.4, 2.0, 2.44],
-                    help="finger-3 proximal targets (rad)")  # fmt: skip
-    ap.add_argument("--offsets", type=float, nargs="+", default=[-0.02, -0.01, 0.0, 0.01, 0.02],
-                    help="object offsets along the palm's y (m)")  # fmt: skip
+    ap.add_argument(
+        "--f3",
+        type=float,
+        nargs="+",
+        default=[0.0, 0.8, 1.4, 2.0, 2.44],
+        help="finger-3 proximal targets (rad)",
+    )
+    ap.add_argument(
+        "--offsets",
+        type=float,
+        nargs="+",
+        default=[-0.02, -0.01, 0.0, 0.01, 0.02],
+        help="object offsets along the palm's y (m)",
+    )
     ap.add_argument("--gap", type=float, default=0.004, help="object surface to palm (m)")
     args = ap.parse_args(argv)
     lo, hi = hand.PROX_RANGE
     if any(not lo <= p <= hi for p in args.f3):
         ap.error(f"--f3 targets must lie in the proximal range [{lo:g}, {hi:.3f}] rad")
-    print(f"fingers 1 and 2 closed to {hi:.2f} rad; {len(args.offsets)} offsets along the palm's "
-          f"y; lift test (rise, hold to {lift.DURATION:g} s)")  # fmt: skip
+    print(
+        f"fingers 1 and 2 closed to {hi:.2f} rad; {len(args.offsets)} offsets along the palm's "
+        f"y; lift test (rise, hold to {lift.DURATION:g} s)"
+    )
     for spec in resolve_objects(args.objects):
         rows = probe(spec, args.f3, args.offsets, args.gap)
-        print(f"\n{spec.name}: radius {spec.radius * 100:.1f} cm, height "
-              f"{spec.height * 100:.1f} cm, mass {spec.mass * 1000:.0f} g")  # fmt: skip
+        print(
+            f"\n{spec.name}: radius {spec.radius * 100:.1f} cm, height "
+            f"{spec.height * 100:.1f} cm, mass {spec.mass * 1000:.0f} g"
+        )
         for p3 in args.f3:
             res = [r for q, _, r in rows if q == p3]
             ok = sum(r.success for r in res)

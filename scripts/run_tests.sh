@@ -13,8 +13,9 @@ export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
 export MUJOCO_GL=egl
 export PATH="$REPO/.venv/bin:$PATH"  # the workspace executables, as after 'source .venv/bin/activate'
 
-echo "[tests] ruff check"
+echo "[tests] ruff check + ruff format --check"
 .venv/bin/ruff check .
+.venv/bin/ruff format --check .
 
 echo "[tests] pytest tests/ $*"
 rc=0

@@ -60,10 +60,12 @@ def main(argv: list[str] | None = None) -> int:
         rel = rot[e].T @ (sim.object_com()[e] - pos[e])
         parts = zip(hand.GRASP_PARTS, c.inner_parts[e], strict=True)
         inner = ",".join(p for p, t in parts if t) or "-"
-        print(f"t={(k + 1) * cfg.control_dt:4.2f} wrist={np.round(sim.wrist_q()[e], 3)} "
-              f"obj_palm={np.round(rel, 3)} v={np.linalg.norm(sim.object_vel()[e, :3]):.2f} "
-              f"prox={np.round(sim.finger_q()[e, [1, 4, 6]], 2)} a={np.round(a[e], 2)} "
-              f"valid={obs[e, valid][0]:.0f} outer={int(c.outer[e])} inner={inner}")  # fmt: skip
+        print(
+            f"t={(k + 1) * cfg.control_dt:4.2f} wrist={np.round(sim.wrist_q()[e], 3)} "
+            f"obj_palm={np.round(rel, 3)} v={np.linalg.norm(sim.object_vel()[e, :3]):.2f} "
+            f"prox={np.round(sim.finger_q()[e, [1, 4, 6]], 2)} a={np.round(a[e], 2)} "
+            f"valid={obs[e, valid][0]:.0f} outer={int(c.outer[e])} inner={inner}"
+        )
         if term[e]:
             print("ended early:", "self-collision" if c.self_collision[e] else "hand on the ground")
             break

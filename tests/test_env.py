@@ -31,16 +31,29 @@ def test_observation_layout_and_spaces(specs):
     assert np.all(valid > 0)  # the object is seen at the start
     obs, rew, term, trunc, infos = env.step(np.zeros((3, 7)))
     assert set(k for k in infos[0] if k.startswith("r/")) == {
-        "r/reach", "r/align", "r/enclose", "r/contact", "r/object_speed", "r/secured_contact",
+        "r/reach",
+        "r/align",
+        "r/enclose",
+        "r/contact",
+        "r/object_speed",
+        "r/secured_contact",
         "r/held_still",
-        "r/self_collision", "r/approach", "r/carried", "r/outer_contact",
-    }  # fmt: skip
+        "r/self_collision",
+        "r/approach",
+        "r/carried",
+        "r/outer_contact",
+    }
 
 
 @pytest.mark.parametrize("noise,lift_s", [(0.0, 0.0), (0.01, 0.0), (0.0, 0.2)])
 def test_vector_and_single_env_agree(specs, noise, lift_s):
-    cfg = EnvConfig(p_close_fingers=0.3, p_shallow_grasp=0.3, noise_sigma=noise,
-                    lift_seconds=lift_s, episode_seconds=0.2 if lift_s else 8.0)  # fmt: skip
+    cfg = EnvConfig(
+        p_close_fingers=0.3,
+        p_shallow_grasp=0.3,
+        noise_sigma=noise,
+        lift_seconds=lift_s,
+        episode_seconds=0.2 if lift_s else 8.0,
+    )
     n = 3
     vec = GraspVecEnv(n, cfg, seed=9, objects=specs)
     singles = [GraspEnv(cfg, objects=specs, env_index=i, seed=9) for i in range(n)]
@@ -77,8 +90,13 @@ def test_lift_phase_raises_the_wrist_like_the_lift_test(specs):
     from grasp_msgs_py import hand
     from grasp_sim_node import lift
 
-    cfg = EnvConfig(episode_seconds=0.2, lift_seconds=1.8, p_close_fingers=0.0,
-                    p_shallow_grasp=0.0, reward_scales={"carried": 1.0})  # fmt: skip
+    cfg = EnvConfig(
+        episode_seconds=0.2,
+        lift_seconds=1.8,
+        p_close_fingers=0.0,
+        p_shallow_grasp=0.0,
+        reward_scales={"carried": 1.0},
+    )
     env = GraspVecEnv(1, cfg, seed=1, objects=specs)
     env.reset()
     z0 = env.sim.wrist_q()[0, 2]
@@ -126,8 +144,12 @@ def test_frozen_lift_phase_holds_the_last_targets_like_the_lift_test(specs):
     wild = np.random.default_rng(3).uniform(-1, 1, (60, 1, 7))
 
     def run(frozen: bool, lift_actions: np.ndarray | None):
-        cfg = EnvConfig(episode_seconds=1.0, lift_seconds=2.0, lift_frozen=frozen,
-                        reward_scales={"carried": 1.0})  # fmt: skip
+        cfg = EnvConfig(
+            episode_seconds=1.0,
+            lift_seconds=2.0,
+            lift_frozen=frozen,
+            reward_scales={"carried": 1.0},
+        )
         env = GraspVecEnv(1, cfg, seed=2, objects=specs)
         env.force_start(0, obj=1, kind="shallow_grasp")
         env.reset()
@@ -149,8 +171,9 @@ def test_frozen_lift_phase_holds_the_last_targets_like_the_lift_test(specs):
     ctrl_end, wrist_end, fingers, wrist, qpos, carried = run(True, wild)
     np.testing.assert_array_equal(fingers, np.broadcast_to(ctrl_end, fingers.shape))
     # x, y and yaw stay where the interaction left them (up to the velocity servo's give)
-    np.testing.assert_allclose(wrist[:, [0, 1, 3]], np.broadcast_to(wrist_end[[0, 1, 3]],
-                               (len(wrist), 3)), atol=5e-3)  # fmt: skip
+    np.testing.assert_allclose(
+        wrist[:, [0, 1, 3]], np.broadcast_to(wrist_end[[0, 1, 3]], (len(wrist), 3)), atol=5e-3
+    )
     assert carried[-1] > 0.9  # the closed grasp of the apple comes along
     _, _, _, _, qpos_zero, _ = run(True, None)
     np.testing.assert_array_equal(qpos, qpos_zero)  # the lift-phase actions are ignored

@@ -11,8 +11,20 @@ from grasp_learning import evaluate, trial
 
 def test_scripted_cube_static_lift(tmp_path, capsys):
     out = tmp_path / "results.json"
-    argv = ["--policy", "scripted", "--objects", "cube", "--tasks", "static", "--test", "lift",
-            "--trials", "1", "--out", str(out)]  # fmt: skip
+    argv = [
+        "--policy",
+        "scripted",
+        "--objects",
+        "cube",
+        "--tasks",
+        "static",
+        "--test",
+        "lift",
+        "--trials",
+        "1",
+        "--out",
+        str(out),
+    ]
     assert evaluate.main(argv) == 0
     captured = capsys.readouterr()
     assert "lift %" in captured.out and "static" in captured.out  # the table, on stdout

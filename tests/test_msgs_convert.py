@@ -357,8 +357,11 @@ def test_keypoint_markers() -> None:
     arr = cv.keypoint_markers(kp, nearest, "world", Time(sec=1))
     spheres, lines = arr.markers
     assert (spheres.type, spheres.id, lines.type, lines.id) == (
-        Marker.SPHERE_LIST, 0, Marker.LINE_LIST, 1,
-    )  # fmt: skip
+        Marker.SPHERE_LIST,
+        0,
+        Marker.LINE_LIST,
+        1,
+    )
     assert spheres.header.frame_id == lines.header.frame_id == "world"
     got = np.array([[p.x, p.y, p.z] for p in spheres.points])
     np.testing.assert_array_equal(got, kp)
@@ -385,8 +388,11 @@ def test_camera_info_round_trip() -> None:
 def test_ros_env() -> None:
     base = {"_ROS_WHEELS_BOOTSTRAP_COMPLETE": "1", "ROS_LOCALHOST_ONLY": "0", "PATH": "/bin"}
     env = contract.ros_env(63, base)
-    assert env == {"PATH": "/bin", "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST",
-                   "ROS_DOMAIN_ID": "63"}  # fmt: skip
+    assert env == {
+        "PATH": "/bin",
+        "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST",
+        "ROS_DOMAIN_ID": "63",
+    }
     for bad in (-1, 102, "5", True):
         with pytest.raises(ValueError, match="domain id"):
             contract.ros_env(bad)
@@ -475,8 +481,9 @@ def test_action_finger_ranges() -> None:
     a = np.array([[0.5, -0.5, 1.0, 1.0, 1.0, 1.0, 1.0], [0.0, 0.0, 0.0, -1.0, -0.3, 0.0, -1.0]])
     v, f = actions.to_physical(a)
     np.testing.assert_allclose(v[0], [0.5 * scale.v, -0.5 * scale.v, scale.w])
-    np.testing.assert_allclose(f[0], [scale.spread_max, hand.PROX_RANGE[1], hand.PROX_RANGE[1],
-                                      scale.f3_max])  # fmt: skip
+    np.testing.assert_allclose(
+        f[0], [scale.spread_max, hand.PROX_RANGE[1], hand.PROX_RANGE[1], scale.f3_max]
+    )
     assert scale.f3_max < hand.PROX_RANGE[1]
     np.testing.assert_array_equal(f[1], 0.0)
     np.testing.assert_allclose(actions.to_normalised(v[0], f[0]), a[0])

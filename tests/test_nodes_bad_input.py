@@ -73,10 +73,12 @@ def stack():
     with pytest.MonkeyPatch.context() as mp:
         mp.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
         mp.delenv("ROS_STATIC_PEERS", raising=False)
-        children = {exe: start_node(exe, d, PARAMS, OVERRIDES[exe], keep=None)
-                    for exe, d in DOMAINS.items()}  # fmt: skip
-        clients = {exe: StackClient(domain_id=d, name=f"bad_input_test_{d}")
-                   for exe, d in DOMAINS.items()}  # fmt: skip
+        children = {
+            exe: start_node(exe, d, PARAMS, OVERRIDES[exe], keep=None) for exe, d in DOMAINS.items()
+        }
+        clients = {
+            exe: StackClient(domain_id=d, name=f"bad_input_test_{d}") for exe, d in DOMAINS.items()
+        }
         try:
             deadline = time.monotonic() + 60
             for exe, c in clients.items():
@@ -132,8 +134,13 @@ def test_perception_bad_input(stack) -> None:
     obs = Inbox(client, JointState, contract.OBSERVATION, qos.OBSERVATION_QOS)
     for p in (info, js, *clouds):
         wait_matched(p)
-    info.publish(String(data=json.dumps({
-        "episode": 1, "reset_ns": 0, "object": {"name": "cube", "rgba": [1, 0, 0, 1]}})))
+    info.publish(
+        String(
+            data=json.dumps(
+                {"episode": 1, "reset_ns": 0, "object": {"name": "cube", "rgba": [1, 0, 0, 1]}}
+            )
+        )
+    )
     wait_log(node, "state -> running")
     zeros = np.zeros(len(hand.ALL_JOINTS))
     xyz, rgb = _cube_points()
@@ -169,8 +176,10 @@ def test_perception_bad_input(stack) -> None:
     clouds[0].publish(cv.cloud_to_msg(xyz, rgb, "camera_1_optical", 2.0))
     wait_log(node, "frame_id 'camera_1_optical'")
     odd = cv.cloud_to_msg(xyz, rgb, contract.WORLD_FRAME, 2.0)
-    odd.fields = [PointField(name=f.name, offset=f.offset, datatype=PointField.FLOAT64, count=1)
-                  for f in odd.fields]  # fmt: skip
+    odd.fields = [
+        PointField(name=f.name, offset=f.offset, datatype=PointField.FLOAT64, count=1)
+        for f in odd.fields
+    ]
     clouds[0].publish(odd)
     wait_log(node, "field 'rgb' must be FLOAT32 or UINT32")
 
@@ -342,8 +351,9 @@ def test_sim_bad_commands_and_requests(stack) -> None:
     # an armed push: a second one is refused while it waits, a reset discards it
     armed = client.disturb(kind="push", vector=[0.0, 0.5, 0.0], within=0.001)
     assert armed["armed"], armed
-    ok, reason = client.request(contract.SRV_DISTURB, kind="push", vector=[0.0, 0.5, 0.0],
-                                within=0.01)  # fmt: skip
+    ok, reason = client.request(
+        contract.SRV_DISTURB, kind="push", vector=[0.0, 0.5, 0.0], within=0.01
+    )
     assert not ok and "a push is armed already" in reason, reason
     assert client.wait_for(lambda c: c.get("armed") is True, 10.0) is not None
     since = len(node.tail)

@@ -12,14 +12,21 @@ REPO = Path(__file__).resolve().parents[1]
 DOMAIN_ID = 79
 NODES = {
     "sim_node": ("grasp_sim_node", "grasp_sim_node.sim_node", "SimNode"),
-    "perception_node": ("grasp_perception_node", "grasp_perception_node.perception_node",
-                        "PerceptionNode"),
+    "perception_node": (
+        "grasp_perception_node",
+        "grasp_perception_node.perception_node",
+        "PerceptionNode",
+    ),
     "policy_node": ("grasp_policy_node", "grasp_policy_node.policy_node", "PolicyNode"),
-}  # fmt: skip
+}
 # parameters a package YAML may leave out: rclpy's own, and the baseline's (BaselineParams
 # defaults, which baseline_search owns)
-IMPLICIT = {"use_sim_time", "start_type_description_service", "scripted_threshold",
-            "scripted_torque"}  # fmt: skip
+IMPLICIT = {
+    "use_sim_time",
+    "start_type_description_service",
+    "scripted_threshold",
+    "scripted_torque",
+}
 
 
 @pytest.fixture(scope="module")
@@ -34,8 +41,11 @@ def context():
             if k.startswith("ROS_"):
                 mp.setenv(k, v)
         ctx = Context()
-        rclpy.init(context=ctx, domain_id=DOMAIN_ID,
-                   signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)  # fmt: skip
+        rclpy.init(
+            context=ctx,
+            domain_id=DOMAIN_ID,
+            signal_handler_options=rclpy.signals.SignalHandlerOptions.NO,
+        )
         yield ctx
         rclpy.try_shutdown(context=ctx)
 
@@ -51,7 +61,8 @@ def test_package_yaml_matches_the_declared_defaults(context, name: str) -> None:
     listed = doc[name]["ros__parameters"]
     overrides = [Parameter("policy", value="scripted")] if name == "policy_node" else []
     node = getattr(importlib.import_module(module), cls)(
-        context=context, parameter_overrides=overrides)
+        context=context, parameter_overrides=overrides
+    )
     try:
         declared = {n: node.get_parameter(n).value for n in node._parameters}
         described = {n: node.describe_parameter(n).description for n in node._parameters}

@@ -37,6 +37,8 @@ def action(k: int) -> np.ndarray:
     if k < REACH_STEPS:
         return np.array([[0.6, 0.15, 0.0, 0.0, 0.0, 0.0, 0.0]])
     return np.array([[0.0, 0.0, 0.0, 0.0, 0.9, 0.9, 1.0]])
+
+
 S = obs_layout.SLICES
 
 
@@ -99,18 +101,24 @@ def test_stack_observation_equals_offline_env(nodes) -> None:
     client.node.create_subscription(JointState, contract.OBSERVATION, on_obs, qos.OBSERVATION_QOS)
     cmd_pub = client.node.create_publisher(JointState, contract.COMMAND, qos.COMMAND_QOS)
     deadline = time.monotonic() + 20
-    while client.node.count_subscribers(contract.COMMAND) < 1 or \
-            client.node.count_publishers(contract.OBSERVATION) < 1:  # fmt: skip
+    while (
+        client.node.count_subscribers(contract.COMMAND) < 1
+        or client.node.count_publishers(contract.OBSERVATION) < 1
+    ):
         assert time.monotonic() < deadline, "no command subscriber / observation publisher"
         time.sleep(0.05)
 
     cfg = default_config()
     cfg.noise_sigma = 0.0
     env = GraspEnv(cfg, objects=[objects.load_object("cube")])
-    obs_env, _ = env.reset(options={
-        "obj": 0, "kind": "normal", "motion": "static",
-        "placement": Placement(xy=np.array([START["x"], START["y"]]), yaw=START["yaw"]),
-    })  # fmt: skip
+    obs_env, _ = env.reset(
+        options={
+            "obj": 0,
+            "kind": "normal",
+            "motion": "static",
+            "placement": Placement(xy=np.array([START["x"], START["y"]]), yaw=START["yaw"]),
+        }
+    )
     info = client.reset(object="cube", motion="static", **START)
     armed = client.disturb(kind="push", vector=PUSH, frame="palm", within=REACTIVE_DISTANCE)
     assert armed["armed"] and armed["t"] == 0.0, armed  # lockstep: nothing has run yet
@@ -122,8 +130,10 @@ def test_stack_observation_equals_offline_env(nodes) -> None:
     for k in range(STEPS + 1):
         with cond:
             ok = cond.wait_for(lambda ns=stamp_ns: ns in got, timeout=20.0)
-        assert ok, f"no observation for the cloud at {stamp_ns / 1e9:.3f} s (step {k}):\n" + \
-            "\n".join(list(children[1].tail)[-10:])  # fmt: skip
+        assert ok, (
+            f"no observation for the cloud at {stamp_ns / 1e9:.3f} s (step {k}):\n"
+            + "\n".join(list(children[1].tail)[-10:])
+        )
         diff = np.abs(got[stamp_ns].astype(np.float64) - obs_env.astype(np.float64))
         # V is a unit vector towards the nearest point: the clouds' float32 rounding (~3e-8 m)
         # moves it by up to ~2 * 3e-8 / d, so very near key points get that much slack

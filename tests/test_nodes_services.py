@@ -15,9 +15,25 @@ from grasp_msgs_py.services import RequestError
 def test_reset_defaults_and_full_request() -> None:
     r = services.parse_reset({})
     assert (r.object, r.x, r.y, r.seed, r.motion, r.initial_state) == (
-        None, None, None, None, "static", "normal")  # fmt: skip
-    r = services.parse_reset({"object": "cube", "x": 0.3, "y": -0.05, "yaw": 0.2, "seed": 7,
-                              "motion": "slide", "velocity": [0.1, 0], "initial_state": "normal"})
+        None,
+        None,
+        None,
+        None,
+        "static",
+        "normal",
+    )
+    r = services.parse_reset(
+        {
+            "object": "cube",
+            "x": 0.3,
+            "y": -0.05,
+            "yaw": 0.2,
+            "seed": 7,
+            "motion": "slide",
+            "velocity": [0.1, 0],
+            "initial_state": "normal",
+        }
+    )
     assert (r.object, r.x, r.y, r.yaw, r.seed) == ("cube", 0.3, -0.05, 0.2, 7)
     assert r.velocity == [0.1, 0.0] and all(isinstance(v, float) for v in r.velocity)
 
@@ -81,13 +97,20 @@ def test_disturb_kinds() -> None:
     r = services.parse_disturb({"kind": "teleport", "position": [0.3, 0, 0], "quat": [2, 0, 0, 0]})
     assert r.quat == [1.0, 0.0, 0.0, 0.0]  # normalised
     assert services.parse_disturb({"kind": "teleport", "position": [0.3, 0, 0]}).quat is None
-    r = services.parse_disturb({"kind": "push", "vector": [0, 1.25, 0], "frame": "palm",
-                                "within": 0.02, "latest": 4})  # fmt: skip
+    r = services.parse_disturb(
+        {"kind": "push", "vector": [0, 1.25, 0], "frame": "palm", "within": 0.02, "latest": 4}
+    )
     assert (r.frame, r.within, r.latest) == ("palm", 0.02, 4.0)
-    assert r.as_dict() == {"kind": "push", "vector": [0.0, 1.25, 0.0], "frame": "palm",
-                           "within": 0.02, "latest": 4.0}  # fmt: skip
-    r = services.parse_disturb({"kind": "force", "vector": [1, 0, 0], "duration": 1,
-                                "frame": "palm"})  # fmt: skip
+    assert r.as_dict() == {
+        "kind": "push",
+        "vector": [0.0, 1.25, 0.0],
+        "frame": "palm",
+        "within": 0.02,
+        "latest": 4.0,
+    }
+    r = services.parse_disturb(
+        {"kind": "force", "vector": [1, 0, 0], "duration": 1, "frame": "palm"}
+    )
     assert r.frame == "palm" and r.within is None
 
 
@@ -101,8 +124,10 @@ def test_disturb_kinds() -> None:
         ({"kind": "push", "vector": [0, 1.0]}, ["vector must have 3 values"]),
         ({"kind": "push", "vector": [0, math.inf, 0]}, ["vector must be finite"]),
         ({"kind": "push", "vector": ["a", 0, 0]}, ["vector must be a list of numbers"]),
-        ({"kind": "push", "vector": [0, 1, 0], "position": [0, 0, 0]},
-         ["position is not an argument of kind=push"]),
+        (
+            {"kind": "push", "vector": [0, 1, 0], "position": [0, 0, 0]},
+            ["position is not an argument of kind=push"],
+        ),
         ({"kind": "force", "vector": [0, 0, 5]}, ["kind=force needs duration"]),
         ({"kind": "force", "vector": [0, 0, 5], "duration": 0.0}, ["duration=0 must be > 0"]),
         ({"kind": "force", "vector": [0, 0, 500], "duration": 1.0}, ["exceeds 100 N"]),
@@ -113,12 +138,16 @@ def test_disturb_kinds() -> None:
         ({"kind": "push", "vector": [0, 1, 0], "frame": "hand"}, ["frame='hand'", "world, palm"]),
         ({"kind": "push", "vector": [0, 1, 0], "within": -0.1}, ["within=-0.1 is outside"]),
         ({"kind": "push", "vector": [0, 1, 0], "latest": 2.0}, ["latest needs within"]),
-        ({"kind": "force", "vector": [0, 0, 5], "duration": 1.0, "within": 0.02},
-         ["within is not an argument of kind=force"]),
-        ({"kind": "teleport", "position": [0.3, 0, 0], "frame": "palm"},
-         ["frame is not an argument of kind=teleport"]),
+        (
+            {"kind": "force", "vector": [0, 0, 5], "duration": 1.0, "within": 0.02},
+            ["within is not an argument of kind=force"],
+        ),
+        (
+            {"kind": "teleport", "position": [0.3, 0, 0], "frame": "palm"},
+            ["frame is not an argument of kind=teleport"],
+        ),
     ],
-)  # fmt: skip
+)
 def test_disturb_refusals(args: dict, words: list[str]) -> None:
     with pytest.raises(RequestError) as e:
         services.parse_disturb(args)
@@ -140,22 +169,47 @@ def test_lift_args() -> None:
 def test_to_json_is_strict() -> None:
     import numpy as np
 
-    doc = json.loads(services.to_json({"a": math.nan, "b": np.float32(1.5), "c": np.arange(2),
-                                       "d": (math.inf, 1)}))  # fmt: skip
+    doc = json.loads(
+        services.to_json(
+            {"a": math.nan, "b": np.float32(1.5), "c": np.arange(2), "d": (math.inf, 1)}
+        )
+    )
     assert doc == {"a": None, "b": 1.5, "c": [0, 1], "d": [None, 1]}
 
 
 def test_request_round_trip_through_messages() -> None:
-    args = {"kind": "push", "vector": [0, 1.25, 0], "duration": 0.2, "seed": 3, "name": "x",
-            "flag": True, "skip": None}  # fmt: skip
+    args = {
+        "kind": "push",
+        "vector": [0, 1.25, 0],
+        "duration": 0.2,
+        "seed": 3,
+        "name": "x",
+        "flag": True,
+        "skip": None,
+    }
     req = services.make_request(args)
-    assert [p.name for p in req.parameters] == ["kind", "vector", "duration", "seed", "name",
-                                                "flag"]  # fmt: skip
+    assert [p.name for p in req.parameters] == [
+        "kind",
+        "vector",
+        "duration",
+        "seed",
+        "name",
+        "flag",
+    ]
     back = services.args_from_parameters(req.parameters)
-    assert back == {"kind": "push", "vector": [0.0, 1.25, 0.0], "duration": 0.2, "seed": 3,
-                    "name": "x", "flag": True}  # fmt: skip
-    assert services.parse_disturb({k: back[k] for k in ("kind", "vector", "duration")}).vector \
-        == [0.0, 1.25, 0.0]  # fmt: skip
+    assert back == {
+        "kind": "push",
+        "vector": [0.0, 1.25, 0.0],
+        "duration": 0.2,
+        "seed": 3,
+        "name": "x",
+        "flag": True,
+    }
+    assert services.parse_disturb({k: back[k] for k in ("kind", "vector", "duration")}).vector == [
+        0.0,
+        1.25,
+        0.0,
+    ]
 
 
 def test_args_from_parameters_refuses_duplicates_and_unset() -> None:
@@ -179,8 +233,12 @@ def test_response_helpers() -> None:
 
 
 def test_service_types_cover_the_contract() -> None:
-    assert set(services.SERVICE_TYPES) == {contract.SRV_RESET, contract.SRV_DISTURB,
-                                           contract.SRV_LIFT_TEST, contract.SRV_STEP}
+    assert set(services.SERVICE_TYPES) == {
+        contract.SRV_RESET,
+        contract.SRV_DISTURB,
+        contract.SRV_LIFT_TEST,
+        contract.SRV_STEP,
+    }
 
 
 def test_drop_log_counts_all_and_throttles_by_kind() -> None:

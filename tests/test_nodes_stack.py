@@ -43,8 +43,10 @@ REACTIVE = DemoOptions()
 def stack(request):
     policy = request.param
     if policy == "learned" and not (MODEL / "policy.json").is_file():
-        pytest.skip(f"no learned model in {MODEL} (train one with grasp_train); the scripted "
-                    "variant of these tests always runs")  # fmt: skip
+        pytest.skip(
+            f"no learned model in {MODEL} (train one with grasp_train); the scripted "
+            "variant of these tests always runs"
+        )
     domain = DOMAINS[policy]
     with pytest.MonkeyPatch.context() as mp:
         for k, v in contract.ros_env(domain).items():
@@ -84,8 +86,9 @@ def test_grasps_the_cube_and_lifts_it(stack) -> None:
     # secured grasp's 1 cm/s (floating-point results differ between machines)
     info = client.reset(object="cube", x=0.32, y=0.03, yaw=0.5, seed=1)
     ep = info["episode"]
-    c = client.wait_for(lambda c: c["episode"] == ep and (c["secured"] or c["t"] >= EPISODE_S),
-                        120.0, alive)  # fmt: skip
+    c = client.wait_for(
+        lambda c: c["episode"] == ep and (c["secured"] or c["t"] >= EPISODE_S), 120.0, alive
+    )
     assert c is not None, "the episode does not advance:\n" + _log(children)
     assert c["secured"], f"no secured grasp within {EPISODE_S:g} s: {c}\n" + _log(children)
     res = client.lift_test(test="lift")
@@ -117,12 +120,15 @@ def test_lockstep_step_service_and_stats(stack) -> None:
     # the stack runs on its own (lockstep on commands); /grasp/step adds a period on demand
     resp = client.call(contract.SRV_STEP)
     assert resp.success, resp.message
+
     # ~/stats is periodic (2 s): wait for a report of each node that counts some work, so a
     # report sent before the first period's work cannot fail the check on a slow machine
     def counted(s: dict) -> bool:
-        return (s.get("sim_node", {}).get("periods", 0) > 0
-                and s.get("perception_node", {}).get("observations", 0) > 0
-                and s.get("policy_node", {}).get("commands", 0) > 0)  # fmt: skip
+        return (
+            s.get("sim_node", {}).get("periods", 0) > 0
+            and s.get("perception_node", {}).get("observations", 0) > 0
+            and s.get("policy_node", {}).get("commands", 0) > 0
+        )
 
     deadline = time.monotonic() + 10
     while not counted(client.stats):
@@ -140,22 +146,39 @@ def test_inject_disturbance_example(stack) -> None:
     client, children, alive, policy = stack
     exe = str(Path(sys.executable).parent / "inject_disturbance")
     env = contract.ros_env(DOMAINS[policy])
-    out = subprocess.run([exe, "push", "0", "0.3", "0", "--duration", "0.1"], env=env,
-                         capture_output=True, text=True, timeout=60)  # fmt: skip
+    out = subprocess.run(
+        [exe, "push", "0", "0.3", "0", "--duration", "0.1"],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     assert out.returncode == 0, out.stdout + out.stderr
     assert '"kind":"push"' in out.stdout and '"force"' in out.stdout, out.stdout
-    out = subprocess.run([exe, "force", "0", "0", "500", "--duration", "0.1"], env=env,
-                         capture_output=True, text=True, timeout=60)  # fmt: skip
+    out = subprocess.run(
+        [exe, "force", "0", "0", "500", "--duration", "0.1"],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     assert out.returncode == 1 and "exceeds 100 N" in out.stderr, out.stdout + out.stderr
     # armed: answered at once, fired by the simulator (here at once: latest = 0 s); the
     # contact state then carries it, in the world frame
     client.reset(object="cube", seed=1)  # an episode whose lift test has not run
-    out = subprocess.run([exe, "push", "0.3", "0", "0", "--frame", "palm", "--within", "0.01",
-                          "--latest", "0"], env=env, capture_output=True, text=True,
-                         timeout=60)  # fmt: skip
+    out = subprocess.run(
+        [exe, "push", "0.3", "0", "0", "--frame", "palm", "--within", "0.01", "--latest", "0"],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     assert out.returncode == 0 and '"armed":true' in out.stdout, out.stdout + out.stderr
-    fired = client.wait_for(lambda c: (c.get("disturbance") or {}).get("frame") == "palm"
-                            and not c["armed"], 20.0, alive)  # fmt: skip
+    fired = client.wait_for(
+        lambda c: (c.get("disturbance") or {}).get("frame") == "palm" and not c["armed"],
+        20.0,
+        alive,
+    )
     assert fired is not None, client.contact
     assert fired["disturbance"]["distance"] >= 0.0, fired
 
@@ -168,8 +191,11 @@ def test_launch_file_matches_the_launcher() -> None:
 
     src = (REPO / "src" / "grasp_msgs_py" / "launch" / "grasp_stack.launch.py").read_text()
     tree = ast.parse(src)
-    nodes = next(ast.literal_eval(n.value) for n in ast.walk(tree) if isinstance(n, ast.Assign)
-                 and getattr(n.targets[0], "id", "") == "NODES")  # fmt: skip
+    nodes = next(
+        ast.literal_eval(n.value)
+        for n in ast.walk(tree)
+        if isinstance(n, ast.Assign) and getattr(n.targets[0], "id", "") == "NODES"
+    )
     assert tuple(nodes) == tuple((pkg, exe) for _, pkg, exe in launcher.NODES)
     assert '"config", "stack.yaml"' in src
     link = REPO / "src" / "grasp_msgs_py" / "config" / "stack.yaml"
@@ -182,11 +208,25 @@ def test_launcher_demo_end_to_end() -> None:
     the lift test that holds, exit code 0. (The push is the simulator's, at the same control step
     whatever the machine's load; when the launcher timed it, it landed a few ms of sim time
     earlier or later and the scripted grasp after it sometimes dropped the cube.)"""
-    cmd = [str(Path(sys.executable).parent / "grasp_launch"), "--headless", "--scenario", "demo",
-           "--policy", "scripted", "--domain-id", str(DOMAINS["launcher"])]  # fmt: skip
+    cmd = [
+        str(Path(sys.executable).parent / "grasp_launch"),
+        "--headless",
+        "--scenario",
+        "demo",
+        "--policy",
+        "scripted",
+        "--domain-id",
+        str(DOMAINS["launcher"]),
+    ]
     t0 = time.monotonic()
-    out = subprocess.run(cmd, capture_output=True, text=True, timeout=180, cwd=REPO,
-                         env=contract.ros_env(DOMAINS["launcher"]))  # fmt: skip
+    out = subprocess.run(
+        cmd,
+        capture_output=True,
+        text=True,
+        timeout=180,
+        cwd=REPO,
+        env=contract.ros_env(DOMAINS["launcher"]),
+    )
     wall = time.monotonic() - t0
     text = out.stdout + out.stderr
     assert "[sim] " in text and "[perception] " in text and "[policy] " in text, text

@@ -42,10 +42,15 @@ def _tmp_cache(tmp_path, monkeypatch):
 
 
 def test_object_sets():
-    assert objects.TRAIN_OBJECTS == ("cube", "005_tomato_soup_can", "006_mustard_bottle",
-                                     "013_apple")
+    assert objects.TRAIN_OBJECTS == (
+        "cube",
+        "005_tomato_soup_can",
+        "006_mustard_bottle",
+        "013_apple",
+    )
     assert len(objects.TEST_OBJECTS) == 14 and not set(objects.TRAIN_OBJECTS) & set(
-        objects.TEST_OBJECTS)
+        objects.TEST_OBJECTS
+    )
     manifest = json.loads((objects.DATA_DIR / "manifest.json").read_text())
     assert set(manifest["objects"]) == set(objects.KNOWN_OBJECTS)
     for name in YCB:
@@ -194,10 +199,13 @@ def test_folder(tmp_path):
 
 
 def test_bad_input(tmp_path):
-    cases = {tmp_path / "missing.stl": None, tmp_path / "empty.stl": b"",
-             tmp_path / "garbage.stl": b"this is not a mesh\n" * 20,
-             tmp_path / "garbage.obj": bytes(range(256)) * 4,
-             tmp_path / "flat.obj": b"v 0 0 0\nv 1 0 0\nv 0 1 0\nv 1 1 0\nf 1 2 3\nf 2 4 3\n"}
+    cases = {
+        tmp_path / "missing.stl": None,
+        tmp_path / "empty.stl": b"",
+        tmp_path / "garbage.stl": b"this is not a mesh\n" * 20,
+        tmp_path / "garbage.obj": bytes(range(256)) * 4,
+        tmp_path / "flat.obj": b"v 0 0 0\nv 1 0 0\nv 0 1 0\nv 1 1 0\nf 1 2 3\nf 2 4 3\n",
+    }
     for path, content in cases.items():
         if content is not None:
             path.write_bytes(content)
@@ -260,7 +268,7 @@ def test_rests_in_mujoco(specs, name):
     if spec.primitive is None:  # MuJoCo re-centres meshes: the geoms must land where the spec is
         vis = model.geom("obj_vis")
         mesh = model.mesh(vis.dataid[0])
-        local = model.mesh_vert[mesh.vertadr[0]:mesh.vertadr[0] + mesh.vertnum[0]]
+        local = model.mesh_vert[mesh.vertadr[0] : mesh.vertadr[0] + mesh.vertnum[0]]
         world = local @ data.geom_xmat[vis.id].reshape(3, 3).T + data.geom_xpos[vis.id]
         body_pts = world - data.xpos[body]
         assert np.allclose(body_pts.min(0), spec.visual_vertices.min(0), atol=1e-5)
@@ -276,6 +284,7 @@ def test_rests_in_mujoco(specs, name):
 
 # --- size augmentation: scaled variants ("<name>@<s>" / "<name>@<sx>x<sy>x<sz>") -----------------
 
+
 def test_scaled_inertia_exact_on_an_irregular_mesh():
     """The det(S) S C S rule against trimesh's mass properties of the stretched mesh itself."""
     rng = np.random.default_rng(3)
@@ -283,9 +292,14 @@ def test_scaled_inertia_exact_on_an_irregular_mesh():
     mesh.apply_transform(trimesh.transformations.random_rotation_matrix(rng.uniform(size=3)))
     mesh.density = 700.0
     spec = objects.ObjectSpec(
-        name="blob", mass=mesh.mass, com=mesh.center_mass, inertia=mesh.moment_inertia,
-        visual_vertices=np.asarray(mesh.vertices), visual_faces=np.asarray(mesh.faces, np.int32),
-        convex_parts=[np.asarray(mesh.vertices)], rgba=(1.0, 0.0, 0.0, 1.0),
+        name="blob",
+        mass=mesh.mass,
+        com=mesh.center_mass,
+        inertia=mesh.moment_inertia,
+        visual_vertices=np.asarray(mesh.vertices),
+        visual_faces=np.asarray(mesh.faces, np.int32),
+        convex_parts=[np.asarray(mesh.vertices)],
+        rgba=(1.0, 0.0, 0.0, 1.0),
     )
     assert abs(spec.inertia[0, 1]) > 1e-3 * spec.inertia[0, 0]  # a non-diagonal case
     s = np.array([1.3, 0.7, 2.1])
@@ -305,8 +319,13 @@ def test_scaled_names_load():
     ext = 2 * np.array(box.box_half)
     assert np.allclose(ext, [0.084, 0.042, 0.175])
     assert box.mass == pytest.approx(cube.mass * 1.8)
-    analytic = box.mass / 12 * np.array([ext[1] ** 2 + ext[2] ** 2, ext[0] ** 2 + ext[2] ** 2,
-                                         ext[0] ** 2 + ext[1] ** 2])  # fmt: skip
+    analytic = (
+        box.mass
+        / 12
+        * np.array(
+            [ext[1] ** 2 + ext[2] ** 2, ext[0] ** 2 + ext[2] ** 2, ext[0] ** 2 + ext[1] ** 2]
+        )
+    )
     assert np.allclose(np.diag(box.inertia), analytic)
     apple = objects.load_object("013_apple")
     small = objects.load_object("013_apple@0.85")

@@ -11,8 +11,11 @@ from PIL import Image
 from grasp_learning import plot
 from grasp_learning.reward import TERMS
 
-COLUMNS = ["steps", "wall_s", "fps", "ep_return", "ep_length", "ep_self_collision"] + [
-    f"r/{t}" for t in TERMS] + ["policy_loss", "value_loss", "approx_kl", "std"]  # fmt: skip
+COLUMNS = (
+    ["steps", "wall_s", "fps", "ep_return", "ep_length", "ep_self_collision"]
+    + [f"r/{t}" for t in TERMS]
+    + ["policy_loss", "value_loss", "approx_kl", "std"]
+)
 
 
 def _fake_run(run, n=12, evals=3):

@@ -35,8 +35,21 @@ def test_depth_and_cloud(tmp_path):
 
 def test_camera_and_free_view(tmp_path):
     _gl_or_skip()
-    args = ["--camera", "camera_1", "--view", "--out", str(tmp_path), "--width", str(W),
-            "--height", str(H), "--start", "close_fingers", "--steps", "2"]  # fmt: skip
+    args = [
+        "--camera",
+        "camera_1",
+        "--view",
+        "--out",
+        str(tmp_path),
+        "--width",
+        str(W),
+        "--height",
+        str(H),
+        "--start",
+        "close_fingers",
+        "--steps",
+        "2",
+    ]
     assert render.main(args) == 0
     for name in ("camera_1.png", "free_view.png"):
         _check_png(tmp_path / name)
@@ -46,8 +59,21 @@ def test_camera_and_free_view(tmp_path):
 def test_camera_matches_depth_image(tmp_path):
     """The rendered camera and the ray-cast depth image see the object at the same pixels."""
     _gl_or_skip()
-    args = ["--camera", "camera_2", "--depth", "--out", str(tmp_path), "--width", "160",
-            "--height", "120", "--x", "0.3", "--y", "0.0"]  # fmt: skip
+    args = [
+        "--camera",
+        "camera_2",
+        "--depth",
+        "--out",
+        str(tmp_path),
+        "--width",
+        "160",
+        "--height",
+        "120",
+        "--x",
+        "0.3",
+        "--y",
+        "0.0",
+    ]
     assert render.main(args) == 0
     rgb = np.asarray(Image.open(tmp_path / "camera_2.png").convert("RGB")).astype(int)
     red = (rgb[..., 0] > 150) & (rgb[..., 1] < 80) & (rgb[..., 2] < 80)  # the red cube

@@ -57,9 +57,16 @@ def test_backoff_expert_overrides_the_first_steps_only_and_resets():
 def test_fine_tune_fits_the_demonstrations_and_writes_a_loadable_model(tmp_path):
     cfg = load_env_config(None, read_card(SHIPPED))
     cfg.objects = ("cube",)
-    dc = reopen_demo.DemoConfig(n_envs=4, steps_per_round=12, rounds=2, epochs=150,
-                                learning_rate=1e-3, batch_size=32,
-                                p_close_fingers=1.0, backoff_steps=3)  # fmt: skip
+    dc = reopen_demo.DemoConfig(
+        n_envs=4,
+        steps_per_round=12,
+        rounds=2,
+        epochs=150,
+        learning_rate=1e-3,
+        batch_size=32,
+        p_close_fingers=1.0,
+        backoff_steps=3,
+    )
     info = reopen_demo.run(SHIPPED, cfg, tmp_path / "m", dc, log=lambda *_: None)
     first, last = info["rounds"]
     assert first["demo_samples"] == 12 and last["samples"] == 2 * 4 * 12
@@ -83,8 +90,9 @@ def test_collection_pushes_armed_episodes_once_the_hand_is_near(monkeypatch):
     dist = np.array([0.0, 0.5, 0.0])
     monkeypatch.setattr(trial, "hand_object_distance", lambda sim, envs: dist[envs])
     before = env.sim.object_vel()[:, :3].copy()
-    pushed = trial.reactive_push(env, np.array([True, True, False]),
-                                 [np.random.default_rng(0)] * 3)  # as reopen_demo.collect calls it
+    pushed = trial.reactive_push(
+        env, np.array([True, True, False]), [np.random.default_rng(0)] * 3
+    )  # as reopen_demo.collect calls it
     assert pushed.tolist() == [0]  # armed and near; env 1 is armed but far, env 2 not armed
     dv = env.sim.object_vel()[:, :3] - before
     assert np.linalg.norm(dv[0]) == pytest.approx(trial.REACTIVE_SPEED) and dv[0, 2] == 0.0

@@ -34,8 +34,21 @@ def inputs(e: int = 1, **over) -> reward.RewardInputs:
 
 def cube_keypoints(half: float = 0.05) -> np.ndarray:
     corners = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)]) * half
-    mids = np.array([[0, 0, 1], [0, 0, -1], [0, 1, 0], [0, -1, 0], [1, 0, 0], [-1, 0, 0],
-                     [0.5, 0.5, 1], [-0.5, -0.5, -1]]) * half  # fmt: skip
+    mids = (
+        np.array(
+            [
+                [0, 0, 1],
+                [0, 0, -1],
+                [0, 1, 0],
+                [0, -1, 0],
+                [1, 0, 0],
+                [-1, 0, 0],
+                [0.5, 0.5, 1],
+                [-0.5, -0.5, -1],
+            ]
+        )
+        * half
+    )
     return np.concatenate([corners, mids])[None]
 
 
@@ -60,21 +73,26 @@ def test_r3_enclose_inside_and_outside_the_hull():
     inside = np.random.default_rng(1).uniform(-0.04, 0.04, (1, 100, 3))
     outside = inside + np.array([0.2, 0.0, 0.0])
     mask = np.ones((1, 100), bool)
-    assert reward.reward_terms(inputs(keypoints=kp, dense=inside, dense_mask=mask))[
-        "enclose"][0] == pytest.approx(1.0)  # fmt: skip
-    assert reward.reward_terms(inputs(keypoints=kp, dense=outside, dense_mask=mask))[
-        "enclose"][0] == pytest.approx(0.0)  # fmt: skip
+    assert reward.reward_terms(inputs(keypoints=kp, dense=inside, dense_mask=mask))["enclose"][
+        0
+    ] == pytest.approx(1.0)
+    assert reward.reward_terms(inputs(keypoints=kp, dense=outside, dense_mask=mask))["enclose"][
+        0
+    ] == pytest.approx(0.0)
     both = np.concatenate([inside[:, :30], outside[:, :70]], axis=1)
-    assert reward.reward_terms(inputs(keypoints=kp, dense=both, dense_mask=mask))[
-        "enclose"][0] == pytest.approx(0.3)  # fmt: skip
+    assert reward.reward_terms(inputs(keypoints=kp, dense=both, dense_mask=mask))["enclose"][
+        0
+    ] == pytest.approx(0.3)
     # padding rows are ignored; no object point at all gives 0
     mask2 = mask.copy()
     mask2[0, 30:] = False
-    assert reward.reward_terms(inputs(keypoints=kp, dense=both, dense_mask=mask2))[
-        "enclose"][0] == pytest.approx(1.0)  # fmt: skip
+    assert reward.reward_terms(inputs(keypoints=kp, dense=both, dense_mask=mask2))["enclose"][
+        0
+    ] == pytest.approx(1.0)
     empty = np.zeros((1, 100), bool)
-    assert reward.reward_terms(inputs(keypoints=kp, dense=both, dense_mask=empty))[
-        "enclose"][0] == 0.0  # fmt: skip
+    assert (
+        reward.reward_terms(inputs(keypoints=kp, dense=both, dense_mask=empty))["enclose"][0] == 0.0
+    )
 
 
 def test_r3_coplanar_keypoints_do_not_crash():
@@ -90,10 +108,12 @@ def test_r4_contact_counts_only_touching_fingers_and_closing_torque():
     assert reward.reward_terms(inputs(tau=tau))["contact"][0] == 0.0
     touching = np.array([[True, False, False]])
     assert reward.reward_terms(inputs(tau=tau, finger_contact=touching))["contact"][
-        0] == pytest.approx(1.0 / 3.0)  # fmt: skip
+        0
+    ] == pytest.approx(1.0 / 3.0)
     all3 = np.ones((1, 3), bool)
     assert reward.reward_terms(inputs(tau=tau, finger_contact=all3))["contact"][0] == (
-        pytest.approx(1.0))
+        pytest.approx(1.0)
+    )
     # moving at qdot_max: exp(-1)
     qdot = np.array([[0.0, *hand.QDOT_MAX[1:]]])
     t = reward.reward_terms(inputs(tau=tau, finger_contact=all3, motor_qdot=qdot))
@@ -106,7 +126,8 @@ def test_r5_object_speed_is_zero_at_rest_and_negative_moving():
     assert reward.reward_terms(inputs())["object_speed"][0] == 0.0
     v = np.array([[0.3, 0.4, 0.0]])
     assert reward.reward_terms(inputs(object_vel=v))["object_speed"][0] == (
-        pytest.approx(np.exp(-0.5) - 1.0))
+        pytest.approx(np.exp(-0.5) - 1.0)
+    )
 
 
 def test_carried_pays_for_an_object_that_rises_with_the_hand():
@@ -128,8 +149,9 @@ def test_outer_contact_is_minus_one_while_a_back_surface_touches():
 
 def test_held_still_pays_a_secured_grip_by_how_still_the_object_is_in_the_hand():
     assert reward.reward_terms(inputs(3))["held_still"].tolist() == [0.0, 0.0, 0.0]
-    x = inputs(3, secured_contacts=np.array([True, True, False]),
-               relative_speed=np.array([0.0, 0.01, 0.0]))  # fmt: skip
+    x = inputs(
+        3, secured_contacts=np.array([True, True, False]), relative_speed=np.array([0.0, 0.01, 0.0])
+    )
     assert reward.reward_terms(x)["held_still"] == pytest.approx([1.0, np.exp(-1.0), 0.0])
 
 
@@ -139,8 +161,13 @@ def test_total_uses_the_paper_weights_and_terms_switch_off():
     total = reward.total_reward(t, PAPER_REWARD_SCALES)
     expected = sum(w * t[k][0] for k, w in PAPER_REWARD_SCALES.items())
     assert total[0] == pytest.approx(expected)
-    assert PAPER_REWARD_SCALES == {"reach": 2.0, "align": 1.0, "enclose": 1.0, "contact": 2.0,
-                                   "object_speed": 0.3}  # fmt: skip
+    assert PAPER_REWARD_SCALES == {
+        "reach": 2.0,
+        "align": 1.0,
+        "enclose": 1.0,
+        "contact": 2.0,
+        "object_speed": 0.3,
+    }
     no_r1 = {**PAPER_REWARD_SCALES, "reach": 0.0}
     assert reward.total_reward(t, no_r1)[0] == pytest.approx(expected - 2.0 * t["reach"][0])
 

@@ -190,8 +190,12 @@ def test_counters_only_on_the_last_substep_change_nothing(cube):
             assert sim.batch.get_model(1).opt.disableflags & simmod.SENSORS_OFF
             sim._sensors(True)
             assert not sim.batch.get_model(1).opt.disableflags & simmod.SENSORS_OFF
-        sim.reset(np.arange(2), np.zeros(2, int), np.array([[0.3, 0.05], [0.28, -0.03]]),
-                  obj_yaw=[0.2, -0.4])  # fmt: skip
+        sim.reset(
+            np.arange(2),
+            np.zeros(2, int),
+            np.array([[0.3, 0.05], [0.28, -0.03]]),
+            obj_yaw=[0.2, -0.4],
+        )
         _baseline_episode(sim, BaselineParams(threshold=0.03, torque=1.6), steps=120)
         counts = [sim.sensordata.copy()]
         sim.apply_force([1], np.array([[0.0, 2.0, 0.0]]), duration=0.05)  # ends mid-call
@@ -218,9 +222,13 @@ def test_camera_points_lie_on_true_surface(sim, cube):
     assert len(pts) > 100
     pos, quat = sim.object_pose()
     w, x, y, z = quat[0]
-    r = np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-                  [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-                  [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])  # fmt: skip
+    r = np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+        ]
+    )
     local = (pts - pos[0]) @ r - np.array([0, 0, cube.box_half[2]])
     err = np.abs(np.abs(local).max(axis=1) - cube.box_half[0])
     assert err.max() < 1e-3
@@ -317,8 +325,7 @@ def test_optical_frame_points_are_depth_times_pixel_ray(sim):
         np.testing.assert_allclose(xyz[0, sel[0]], ray * cl.depth[0, sel[0], None], atol=1e-9)
         assert np.allclose(xyz[0, sel[0], 2], cl.depth[0, sel[0]])  # z is the depth
         img = sim.depth_image(0, cam)
-        np.testing.assert_allclose(img.ravel()[cl.pixel[0, sel[0]]], cl.depth[0, sel[0]],
-                                   rtol=1e-6)  # fmt: skip
+        np.testing.assert_allclose(img.ravel()[cl.pixel[0, sel[0]]], cl.depth[0, sel[0]], rtol=1e-6)
 
 
 def test_baseline_defaults_are_the_committed_grid_search_best():
@@ -344,13 +351,19 @@ def test_camera_points_lie_on_a_mesh_objects_surface():
     assert sel.sum() > 50
     pos, quat = sim.object_pose()
     w, x, y, z = quat[0]
-    r = np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-                  [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-                  [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])  # fmt: skip
+    r = np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+        ]
+    )
     local = (cl.xyz[0, sel] - pos[0]) @ r
     scene = o3d.t.geometry.RaycastingScene()
-    scene.add_triangles(o3d.core.Tensor(apple.visual_vertices.astype(np.float32)),
-                        o3d.core.Tensor(apple.visual_faces.astype(np.uint32)))  # fmt: skip
+    scene.add_triangles(
+        o3d.core.Tensor(apple.visual_vertices.astype(np.float32)),
+        o3d.core.Tensor(apple.visual_faces.astype(np.uint32)),
+    )
     dist = scene.compute_distance(o3d.core.Tensor(local.astype(np.float32))).numpy()
     assert dist.max() < 1e-3, dist.max()
 
@@ -457,16 +470,20 @@ def test_roi_pixels_are_exactly_those_whose_rays_enter_the_box():
     rig = CameraRig()
     rng = np.random.default_rng(7)
     e = 24
-    center = np.column_stack([rng.uniform(0.1, 0.6, e), rng.uniform(-0.25, 0.25, e),
-                              rng.uniform(0.02, 0.2, e)])  # fmt: skip
+    center = np.column_stack(
+        [rng.uniform(0.1, 0.6, e), rng.uniform(-0.25, 0.25, e), rng.uniform(0.02, 0.2, e)]
+    )
     q = rng.normal(size=(e, 4))
     q /= np.linalg.norm(q, axis=1, keepdims=True)
     w, x, y, z = q.T
-    rot = np.stack([
-        np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], -1),
-        np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], -1),
-        np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1),
-    ], axis=1)  # fmt: skip
+    rot = np.stack(
+        [
+            np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], -1),
+            np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], -1),
+            np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1),
+        ],
+        axis=1,
+    )
     hi = rng.uniform(0.02, 0.1, (e, 3))
     lo = -rng.uniform(0.02, 0.1, (e, 3))
     extra = 0

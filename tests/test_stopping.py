@@ -55,8 +55,9 @@ def test_sigint_once_rclpy_is_up_ends_the_spin_without_an_exception_inside_it():
         print("destroyed")
     """)
     env = contract.ros_env(88)
-    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
-                         timeout=60)  # fmt: skip
+    out = subprocess.run(
+        [sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=60
+    )
     assert out.returncode == 0, out.stdout + out.stderr
     lines = out.stdout.split()
     assert "keyboard" not in lines and "requested True" in out.stdout, out.stdout
@@ -76,14 +77,20 @@ def test_a_shutdown_that_hangs_after_a_stop_request_ends_within_the_deadline():
             time.sleep(0.05)
     """)
     t0 = __import__("time").monotonic()
-    out = subprocess.run([sys.executable, "-c", code], env=contract.ros_env(88),
-                         capture_output=True, text=True, timeout=60)  # fmt: skip
+    out = subprocess.run(
+        [sys.executable, "-c", code],
+        env=contract.ros_env(88),
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     took = __import__("time").monotonic() - t0
     assert out.returncode == 0, out.stdout + out.stderr
     assert "shutdown did not finish within 3 s" in out.stderr, out.stderr
     assert took < 30, took
     # with its stderr gone (a parent that died first), the message fails but the exit does not
-    p = subprocess.Popen([sys.executable, "-c", code], env=contract.ros_env(88),
-                         stderr=subprocess.PIPE)  # fmt: skip
+    p = subprocess.Popen(
+        [sys.executable, "-c", code], env=contract.ros_env(88), stderr=subprocess.PIPE
+    )
     p.stderr.close()
     assert p.wait(timeout=60) == 0

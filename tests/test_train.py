@@ -34,8 +34,22 @@ def test_two_iterations_checkpoint_resume_export(tmp_path):
     np.testing.assert_array_equal(out2["venv"].obs_rms.count > 0, True)
     # export through the CLI and reload with the inference class (torch + numpy only)
     dst = tmp_path / "model"
-    assert main(["--config", str(SMOKE), "--run", str(run), "--resume", "--total-timesteps",
-                 "192", "--export", str(dst)]) == 0  # fmt: skip
+    assert (
+        main(
+            [
+                "--config",
+                str(SMOKE),
+                "--run",
+                str(run),
+                "--resume",
+                "--total-timesteps",
+                "192",
+                "--export",
+                str(dst),
+            ]
+        )
+        == 0
+    )
     policy = LearnedPolicy(dst)
     a = policy(np.zeros((3, obs_layout.SIZE)))
     assert a.shape == (3, 7) and np.all(np.abs(a) <= 1.0)
@@ -98,12 +112,19 @@ def test_init_actor_warm_starts_once_from_a_shipped_policy(tmp_path):
     for total, expect_copy in ((128, True), (192, False)):
         cfg.total_timesteps = total
         out = train(cfg, tmp_path / "b", resume=True, init_actor=tmp_path / "a" / "best")
-        got = {k: v.numpy() for k, v in actor_tensors(
-            out["model"], out["venv"].obs_rms.mean, out["venv"].obs_rms.var).items()}
+        got = {
+            k: v.numpy()
+            for k, v in actor_tensors(
+                out["model"], out["venv"].obs_rms.mean, out["venv"].obs_rms.var
+            ).items()
+        }
         same = all(np.array_equal(got[k], shipped[k]) for k in shipped)
         assert same == expect_copy  # the first: nothing trained after the copy (128 reached)
-        assert out["state"]["init_actor"] == {"from": str(tmp_path / "a" / "best"), "steps": 128,
-                                              "run": str(tmp_path / "b")}  # fmt: skip
+        assert out["state"]["init_actor"] == {
+            "from": str(tmp_path / "a" / "best"),
+            "steps": 128,
+            "run": str(tmp_path / "b"),
+        }
         if expect_copy:
             vf = out["model"].policy.value_net.weight.detach()
             assert torch.equal(vf, critic["value_net.weight"])  # run b's own critic
@@ -157,8 +178,12 @@ def test_committed_policy_matches_the_current_layout():
     # the gate's figures (scripts/evaluate_gate.sh): training objects and the unseen set
     evals = card["evaluations"].values()
     for objects in ("train", "test"):
-        (ev,) = [e for e in evals if f"--objects {objects} --tasks static --trials 10 --out" in
-                 e["command"] and "--first-trial" not in e["command"]]  # fmt: skip
+        (ev,) = [
+            e
+            for e in evals
+            if f"--objects {objects} --tasks static --trials 10 --out" in e["command"]
+            and "--first-trial" not in e["command"]
+        ]
         assert ev["overall"][0]["n"] == (40 if objects == "train" else 140)
         assert 0.0 <= ev["overall"][0]["success_rate"] <= 1.0
     policy = LearnedPolicy(SHIPPED)

@@ -24,11 +24,15 @@ def contacts(parts: list[str]) -> ContactState:
 @pytest.mark.parametrize(
     "parts,ok",
     [
-        (["f1", "f3"], True), (["f2", "palm"], True), (["f3", "palm"], True),
+        (["f1", "f3"], True),
+        (["f2", "palm"], True),
+        (["f3", "palm"], True),
         (["f1", "f2"], False),  # no opposing side
-        (["f3"], False), (["palm"], False), ([], False),
+        (["f3"], False),
+        (["palm"], False),
+        ([], False),
     ],
-)  # fmt: skip
+)
 def test_secured_contact_condition(parts, ok):
     assert secured_contacts(contacts(parts).inner_parts)[0] == ok
 
@@ -90,18 +94,32 @@ def test_key_state_trials_have_a_failure_at_start():
 def test_summary_counts_a_clean_reopen_only_for_a_recovery_without_outer_contact():
     def res(success, recovery, outer, reopen_outer=None):
         return trial.TrialResult(
-            obj="cube", task="close_fingers", index=0, seed=0, noise=False, test="lift",
-            success=success, reason="ok" if success else "dropped", time_held=10.0,
-            clearance=0.1, secured_at=recovery, failure_at=0.0, recovery_time=recovery,
-            outer_contact=outer, reopen_outer_contact=outer if reopen_outer is None
-            else reopen_outer, ended_early=None, interaction_s=8.0,
-        )  # fmt: skip
+            obj="cube",
+            task="close_fingers",
+            index=0,
+            seed=0,
+            noise=False,
+            test="lift",
+            success=success,
+            reason="ok" if success else "dropped",
+            time_held=10.0,
+            clearance=0.1,
+            secured_at=recovery,
+            failure_at=0.0,
+            recovery_time=recovery,
+            outer_contact=outer,
+            reopen_outer_contact=outer if reopen_outer is None else reopen_outer,
+            ended_early=None,
+            interaction_s=8.0,
+        )
 
-    rows = [res(True, 1.5, False),  # recovered cleanly
-            res(True, 2.0, True),  # recovered, touching with a finger's back on the way
-            res(True, None, False),  # lifted, but never secured: not a recovery
-            res(False, None, False),
-            res(True, 1.0, True, False)]  # recovered; a finger's side touched in the re-grasp
+    rows = [
+        res(True, 1.5, False),  # recovered cleanly
+        res(True, 2.0, True),  # recovered, touching with a finger's back on the way
+        res(True, None, False),  # lifted, but never secured: not a recovery
+        res(False, None, False),
+        res(True, 1.0, True, False),
+    ]  # recovered; a finger's side touched in the re-grasp
     s = trial.summarize(rows)
     assert s["success_rate"] == 0.8
     assert s["recovered_fraction"] == 0.6 and s["recovery_time_mean"] == pytest.approx(1.5)
@@ -136,8 +154,6 @@ def test_reopening_lasts_until_every_finger_is_open():
     assert tr3.reopen_outer[0]
 
 
-
-
 def test_reactive_trigger_distance_is_the_key_points_to_the_object_surface():
     """grasp_sim_node.reactive.hand_object_distance (the trial runner's and the sim node's push
     trigger) equals brute force over the perception's key points and the mesh's vertices."""
@@ -145,8 +161,9 @@ def test_reactive_trigger_distance_is_the_key_points_to_the_object_surface():
     from grasp_learning.env import GraspVecEnv
     from grasp_sim_node.reactive import MAX_VERTICES, hand_object_distance
 
-    env = GraspVecEnv(2, default_config(), objects=[objects.load_object(n) for n in
-                                                    ("cube", "013_apple")], seed=4)  # fmt: skip
+    env = GraspVecEnv(
+        2, default_config(), objects=[objects.load_object(n) for n in ("cube", "013_apple")], seed=4
+    )
     env.reset()
     for _ in range(10):  # reach forward a little, so that the distances are of a moving hand
         env.step(np.tile([[0.8, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]], (2, 1)))

@@ -105,12 +105,16 @@ def test_colcon_build_installs_executables(tmp_path: Path) -> None:
     install = tmp_path / "install"
     result = _colcon(
         "build",
-        "--base-paths", "src",
-        "--build-base", str(tmp_path / "build"),
-        "--install-base", str(install),
-        "--event-handlers", "console_direct-",
+        "--base-paths",
+        "src",
+        "--build-base",
+        str(tmp_path / "build"),
+        "--install-base",
+        str(install),
+        "--event-handlers",
+        "console_direct-",
         tmp=tmp_path,
-    )  # fmt: skip
+    )
     out = result.stdout + result.stderr
     assert result.returncode == 0, out
     assert "doesn't explicitly install" not in out, out  # marker and manifest are installed

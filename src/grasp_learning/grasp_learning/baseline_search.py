@@ -42,21 +42,41 @@ def search(trials: int, thresholds=THRESHOLDS, torques=TORQUES, shake: bool = Tr
             res = trial.run_trials(ScriptedPolicy(trials, params), spec, "static", range(trials))
             lift[spec.name] = float(np.mean([r.success for r in res]))
             if shake:
-                res = trial.run_trials(ScriptedPolicy(trials, params), spec, "static",
-                                       range(trials), test="shake")  # fmt: skip
+                res = trial.run_trials(
+                    ScriptedPolicy(trials, params), spec, "static", range(trials), test="shake"
+                )
                 shk[spec.name] = float(np.mean([r.success for r in res]))
-        row = {"threshold": thr, "torque": tq, "lift": float(np.mean(list(lift.values()))),
-               "shake": float(np.mean(list(shk.values()))) if shk else None,
-               "lift_per_object": lift, "shake_per_object": shk}  # fmt: skip
+        row = {
+            "threshold": thr,
+            "torque": tq,
+            "lift": float(np.mean(list(lift.values()))),
+            "shake": float(np.mean(list(shk.values()))) if shk else None,
+            "lift_per_object": lift,
+            "shake_per_object": shk,
+        }
         rows.append(row)
-        print(f"threshold {thr:.3f} m, torque {tq:.1f} N m: lift {row['lift']:.2f}"
-              f" shake {row['shake']}", file=sys.stderr, flush=True)  # fmt: skip
+        print(
+            f"threshold {thr:.3f} m, torque {tq:.1f} N m: lift {row['lift']:.2f}"
+            f" shake {row['shake']}",
+            file=sys.stderr,
+            flush=True,
+        )
     best = max(rows, key=lambda r: (r["lift"], r["shake"] or 0.0, -r["torque"]))
-    return {"objects": list(cfg.objects), "trials_per_object": trials, "task": "static",
-            "noise": False, "wall_s": round(time.time() - t0, 1), "rows": rows,
-            "best": {"threshold": best["threshold"], "torque": best["torque"],
-                     "lift": best["lift"], "shake": best["shake"]},
-            "command": f"baseline_search --trials {trials}"}  # fmt: skip
+    return {
+        "objects": list(cfg.objects),
+        "trials_per_object": trials,
+        "task": "static",
+        "noise": False,
+        "wall_s": round(time.time() - t0, 1),
+        "rows": rows,
+        "best": {
+            "threshold": best["threshold"],
+            "torque": best["torque"],
+            "lift": best["lift"],
+            "shake": best["shake"],
+        },
+        "command": f"baseline_search --trials {trials}",
+    }
 
 
 def main(argv: list[str] | None = None) -> int:

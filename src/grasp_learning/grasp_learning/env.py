@@ -141,10 +141,13 @@ class GraspVecEnv:
                 )
                 continue
             self.sim.reset(
-                [e], [start.obj], a["obj_xy"][None], obj_yaw=[a["obj_yaw"]],
+                [e],
+                [start.obj],
+                a["obj_xy"][None],
+                obj_yaw=[a["obj_yaw"]],
                 obj_vel=None if a.get("obj_vel") is None else a["obj_vel"][None],
                 carried_vel=None if a.get("carried_vel") is None else a["carried_vel"][None],
-            )  # fmt: skip
+            )
         self.perception.set_object_color(self.obj_rgb[[self.starts[e].obj for e in ids]], ids)
         q = self.sim.finger_q()[ids]
         tau = self.sim.finger_tau()[ids] / hand.TAU_MAX
@@ -171,9 +174,14 @@ class GraspVecEnv:
                 xyz[r, m] = add_noise(xyz[r, m], self.cfg.noise_sigma, self.rngs[e])
         tau = sim.finger_tau()[ids] / hand.TAU_MAX
         res = self.perception.process(
-            xyz, clouds.rgb, clouds.mask, sim.finger_q()[ids], sim.wrist_q()[ids], tau,
+            xyz,
+            clouds.rgb,
+            clouds.mask,
+            sim.finger_q()[ids],
+            sim.wrist_q()[ids],
+            tau,
             env_ids=ids,
-        )  # fmt: skip
+        )
         return res
 
     def advance(self, action: np.ndarray):
@@ -206,14 +214,24 @@ class GraspVecEnv:
             object_rise = np.where(lifting, sim.object_com()[:, 2] - self.lift_ref[:, 1], np.nan)
         terms = reward.reward_terms(
             reward.RewardInputs(
-                d=res.d, v=res.v, normals=res.normals, keypoints=res.keypoints,
-                dense=res.dense, dense_mask=res.dense_mask, tau=sim.finger_tau(),
-                motor_qdot=sim.motor_qdot(), finger_contact=c.fingers,
-                object_vel=object_vel, secured_contacts=secured,
-                self_collision=c.self_collision, hand_rise=hand_rise, object_rise=object_rise,
-                outer_contact=c.outer, relative_speed=relative_speed(sim),
+                d=res.d,
+                v=res.v,
+                normals=res.normals,
+                keypoints=res.keypoints,
+                dense=res.dense,
+                dense_mask=res.dense_mask,
+                tau=sim.finger_tau(),
+                motor_qdot=sim.motor_qdot(),
+                finger_contact=c.fingers,
+                object_vel=object_vel,
+                secured_contacts=secured,
+                self_collision=c.self_collision,
+                hand_rise=hand_rise,
+                object_rise=object_rise,
+                outer_contact=c.outer,
+                relative_speed=relative_speed(sim),
             )
-        )  # fmt: skip
+        )
         rew = reward.total_reward(terms, self.cfg.reward_scales)
         self.returns += rew
         terminated = np.zeros(self.n_envs, bool)
@@ -255,9 +273,11 @@ class GraspVecEnv:
         for e in done:
             infos[e]["terminal_observation"] = obs[e].copy()
             infos[e]["episode"] = {
-                "r": float(self.returns[e]), "l": int(self.steps[e]),
-                "kind": self.starts[e].kind, "self_collision": bool(c.self_collision[e]),
-            }  # fmt: skip
+                "r": float(self.returns[e]),
+                "l": int(self.steps[e]),
+                "kind": self.starts[e].kind,
+                "self_collision": bool(c.self_collision[e]),
+            }
             infos[e]["TimeLimit.truncated"] = bool(truncated[e])
         if len(done):
             obs[done] = self.reset_envs(done)
@@ -269,8 +289,13 @@ class GraspEnv(gym.Env):
 
     metadata = {"render_modes": []}
 
-    def __init__(self, config: EnvConfig | None = None, objects: list[ObjectSpec] | None = None,
-                 env_index: int = 0, seed: int = 0):  # fmt: skip
+    def __init__(
+        self,
+        config: EnvConfig | None = None,
+        objects: list[ObjectSpec] | None = None,
+        env_index: int = 0,
+        seed: int = 0,
+    ):
         self.vec = GraspVecEnv(1, config, seed, objects, env_index_offset=env_index)
         self.env_index = env_index
         self.observation_space = self.vec.observation_space

@@ -39,8 +39,11 @@ def resolve_objects(items: list[str]) -> list:
     specs, seen = [], set()
     for item in items:
         if item in ("train", "test", "all"):
-            names = {"train": objmod.TRAIN_OBJECTS, "test": objmod.TEST_OBJECTS,
-                     "all": objmod.KNOWN_OBJECTS}[item]  # fmt: skip
+            names = {
+                "train": objmod.TRAIN_OBJECTS,
+                "test": objmod.TEST_OBJECTS,
+                "all": objmod.KNOWN_OBJECTS,
+            }[item]
             new = [objmod.load_object(n) for n in names]
         elif Path(item).expanduser().is_dir():
             new = objmod.load_folder(item)
@@ -138,41 +141,64 @@ def per_object_table(rows: list[dict], tests: list[str]) -> str:
     width = max(len(o) for o in objs + ["object"])
     lines = [f"{'object':{width}s}" + "".join(f" {c:>12s}" for c in names)]
     for o in objs:
-        lines.append(f"{o:{width}s}" + "".join(
-            f" {_pct(by[(o, *c)]['success_rate']):>12s}" for c in cols))  # fmt: skip
+        lines.append(
+            f"{o:{width}s}" + "".join(f" {_pct(by[(o, *c)]['success_rate']):>12s}" for c in cols)
+        )
     lines.append("(columns: task[/n = with noise]/l = lift, s = shake; success %)")
     return "\n".join(lines)
 
 
 def parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(
-        prog="grasp_eval", description=__doc__.split("\n")[0],
+        prog="grasp_eval",
+        description=__doc__.split("\n")[0],
         formatter_class=argparse.RawDescriptionHelpFormatter,
         epilog="\n".join(__doc__.split("\n")[2:]),
-    )  # fmt: skip
+    )
     ap.add_argument("--policy", choices=("learned", "scripted"), default="learned")
     ap.add_argument("--model", default="models/ppo_grasp", help="learned policy directory")
-    ap.add_argument("--objects", nargs="+", default=["train"], metavar="SET|NAME|PATH",
-                    help="train, test, all, object names, mesh files or folders")  # fmt: skip
-    ap.add_argument("--tasks", default="static",
-                    help=f"comma-separated: {','.join(trial.TASKS)} or all")  # fmt: skip
+    ap.add_argument(
+        "--objects",
+        nargs="+",
+        default=["train"],
+        metavar="SET|NAME|PATH",
+        help="train, test, all, object names, mesh files or folders",
+    )
+    ap.add_argument(
+        "--tasks", default="static", help=f"comma-separated: {','.join(trial.TASKS)} or all"
+    )
     noise = ap.add_mutually_exclusive_group()
-    noise.add_argument("--noise", dest="noise", action="store_const", const="on",
-                       help="Eq. 7 point noise (sigma 1 cm) on the cameras' clouds")  # fmt: skip
-    noise.add_argument("--no-noise", dest="noise", action="store_const", const="off",
-                       help="noise-free (default)")  # fmt: skip
-    noise.add_argument("--both", dest="noise", action="store_const", const="both",
-                       help="with and without noise")  # fmt: skip
+    noise.add_argument(
+        "--noise",
+        dest="noise",
+        action="store_const",
+        const="on",
+        help="Eq. 7 point noise (sigma 1 cm) on the cameras' clouds",
+    )
+    noise.add_argument(
+        "--no-noise", dest="noise", action="store_const", const="off", help="noise-free (default)"
+    )
+    noise.add_argument(
+        "--both", dest="noise", action="store_const", const="both", help="with and without noise"
+    )
     ap.add_argument("--test", choices=("lift", "shake", "both"), default="lift")
     ap.add_argument("--trials", type=int, default=10, help="trials per object and condition")
-    ap.add_argument("--first-trial", type=int, default=0, metavar="I",
-                    help="trial indices I .. I+trials-1 (seeds follow the index; 0-9 are the ones "
-                         "training's evaluation selects on)")  # fmt: skip
+    ap.add_argument(
+        "--first-trial",
+        type=int,
+        default=0,
+        metavar="I",
+        help="trial indices I .. I+trials-1 (seeds follow the index; 0-9 are the ones "
+        "training's evaluation selects on)",
+    )
     ap.add_argument("--config", help="env config JSON (an experiment file's env section)")
     ap.add_argument("--out", help="results JSON")
-    ap.add_argument("--record", action="store_true",
-                    help="also record the summary in the learned model's card (policy.json: "
-                         "'evaluations', keyed by this command line)")  # fmt: skip
+    ap.add_argument(
+        "--record",
+        action="store_true",
+        help="also record the summary in the learned model's card (policy.json: "
+        "'evaluations', keyed by this command line)",
+    )
     return ap
 
 
@@ -228,51 +254,72 @@ def main(argv: list[str] | None = None) -> int:
     t_start = time.time()
     for k, (spec, task, noise, test) in enumerate(runs, 1):
         t0 = time.time()
-        res = trial.run_trials(policy_for(args.trials), spec, task, indices,
-                               noise=noise, test=test, config=cfg)  # fmt: skip
+        res = trial.run_trials(
+            policy_for(args.trials), spec, task, indices, noise=noise, test=test, config=cfg
+        )
         results += res
-        summaries.append({"obj": spec.name, "task": task, "noise": noise, "test": test,
-                          **trial.summarize(res)})  # fmt: skip
+        summaries.append(
+            {"obj": spec.name, "task": task, "noise": noise, "test": test, **trial.summarize(res)}
+        )
         ok = sum(r.success for r in res)
         cond = f"{spec.name} {task} noise={'on' if noise else 'off'} {test}"
-        print(f"[{k}/{len(runs)}] {cond}: {ok}/{len(res)} ({time.time() - t0:.1f} s)",
-              file=sys.stderr, flush=True)  # fmt: skip
+        print(
+            f"[{k}/{len(runs)}] {cond}: {ok}/{len(res)} ({time.time() - t0:.1f} s)",
+            file=sys.stderr,
+            flush=True,
+        )
     overall = []
     for task in tasks:
         for noise in noises:
             for test in tests:
-                sel = [r for r in results
-                       if r.task == task and r.noise == noise and r.test == test]  # fmt: skip
+                sel = [r for r in results if r.task == task and r.noise == noise and r.test == test]
                 names = [s.name for s in specs]
-                overall.append({"task": task, "noise": noise, "test": test, "objects": names,
-                                **trial.summarize(sel)})  # fmt: skip
+                overall.append(
+                    {
+                        "task": task,
+                        "noise": noise,
+                        "test": test,
+                        "objects": names,
+                        **trial.summarize(sel),
+                    }
+                )
     label = args.policy + (f" ({args.model})" if args.policy == "learned" else "")
-    print(f"policy: {label}; {len(specs)} object(s): {', '.join(s.name for s in specs)}; "
-          f"{args.trials} trial(s) each (indices {indices.start}-{indices.stop - 1}); "
-          f"{time.time() - t_start:.0f} s")  # fmt: skip
+    print(
+        f"policy: {label}; {len(specs)} object(s): {', '.join(s.name for s in specs)}; "
+        f"{args.trials} trial(s) each (indices {indices.start}-{indices.stop - 1}); "
+        f"{time.time() - t_start:.0f} s"
+    )
     print(table(overall, tests))
     if len(specs) > 1:
         print()
         print(per_object_table(summaries, tests))
     if args.out:
         out = {
-            "policy": args.policy, "model": args.model if args.policy == "learned" else None,
+            "policy": args.policy,
+            "model": args.model if args.policy == "learned" else None,
             "objects": [{"name": s.name, "source": s.source} for s in specs],
-            "tasks": tasks, "noise": noises, "tests": tests, "trials": args.trials,
+            "tasks": tasks,
+            "noise": noises,
+            "tests": tests,
+            "trials": args.trials,
             "first_trial": args.first_trial,
-            "env_config": cfg.to_dict(), "overall": overall, "summaries": summaries,
+            "env_config": cfg.to_dict(),
+            "overall": overall,
+            "summaries": summaries,
             "results": [r.as_dict() for r in results],
-        }  # fmt: skip
+        }
         Path(args.out).expanduser().write_text(
-            json.dumps(_clean(out), indent=2, allow_nan=False) + "\n")  # fmt: skip
+            json.dumps(_clean(out), indent=2, allow_nan=False) + "\n"
+        )
         print(f"wrote {args.out}", file=sys.stderr)
     if args.record:
         record_in_card(args.model, argv if argv is not None else sys.argv[1:], overall, summaries)
     return 0
 
 
-def record_in_card(model_dir: str, argv: list[str], overall: list[dict],
-                   summaries: list[dict]) -> Path:
+def record_in_card(
+    model_dir: str, argv: list[str], overall: list[dict], summaries: list[dict]
+) -> Path:
     """Add one evaluation (its command, overall and per-object figures) to the model card.
 
     Keyed by the command's conditions, so re-running the same evaluation replaces its entry;
@@ -283,9 +330,13 @@ def record_in_card(model_dir: str, argv: list[str], overall: list[dict],
 
     card = read_card(model_dir)
     key = " ".join(a for a in argv if a not in ("--record",))
-    entry = {"command": f"grasp_eval {key}", "git_commit": git_commit(),
-             "date": time.strftime("%Y-%m-%d %H:%M:%S %Z"), "overall": overall,
-             "per_object": summaries}  # fmt: skip
+    entry = {
+        "command": f"grasp_eval {key}",
+        "git_commit": git_commit(),
+        "date": time.strftime("%Y-%m-%d %H:%M:%S %Z"),
+        "overall": overall,
+        "per_object": summaries,
+    }
     card.setdefault("evaluations", {})[key] = _clean(entry)
     path = Path(model_dir) / CARD
     path.write_text(json.dumps(card, indent=2, allow_nan=False) + "\n")

@@ -48,8 +48,10 @@ def load_actor(model, venv, model_dir: str | Path) -> None:
                 src = w[f"{name}.{part}"]
                 dst = getattr(layer, part)
                 if src.shape != dst.shape:
-                    raise ValueError(f"{model_dir}: {name}.{part} has shape "
-                                     f"{tuple(src.shape)}, the model {tuple(dst.shape)}")
+                    raise ValueError(
+                        f"{model_dir}: {name}.{part} has shape "
+                        f"{tuple(src.shape)}, the model {tuple(dst.shape)}"
+                    )
                 dst.copy_(src)
     venv.obs_rms.mean = w["obs_rms.mean"].numpy().astype(np.float64)
     venv.obs_rms.var = w["obs_rms.var"].numpy().astype(np.float64)
@@ -59,11 +61,16 @@ def git_commit() -> str:
     """HEAD of the checkout this code runs from, with "-dirty" if tracked files differ."""
     here = Path(__file__).parent
     try:
-        head = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True,
-                              check=True, cwd=here).stdout.strip()  # fmt: skip
-        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"],
-                               capture_output=True, text=True, check=True,
-                               cwd=here).stdout  # fmt: skip
+        head = subprocess.run(
+            ["git", "rev-parse", "HEAD"], capture_output=True, text=True, check=True, cwd=here
+        ).stdout.strip()
+        dirty = subprocess.run(
+            ["git", "status", "--porcelain", "--untracked-files=no"],
+            capture_output=True,
+            text=True,
+            check=True,
+            cwd=here,
+        ).stdout
     except (OSError, subprocess.CalledProcessError):
         return "unknown"
     return head + ("-dirty" if dirty.strip() else "")

@@ -54,8 +54,9 @@ class ParallelVecEnv:
         self.conns, self.procs = [], []
         for w in range(n_workers):
             parent, child = ctx.Pipe()
-            p = ctx.Process(target=_worker, args=(child, per, worker_cfg, seed, w * per),
-                            daemon=True)  # fmt: skip
+            p = ctx.Process(
+                target=_worker, args=(child, per, worker_cfg, seed, w * per), daemon=True
+            )
             p.start()
             child.close()
             self.conns.append(parent)

@@ -73,9 +73,11 @@ def read_eval(path: Path) -> dict | None:
         return None
     objs = list(dict.fromkeys(k for p in per for k in p))
     return {
-        "steps": np.array(steps), "wall_s": np.array(wall), "lift": np.array(lift),
+        "steps": np.array(steps),
+        "wall_s": np.array(wall),
+        "lift": np.array(lift),
         "per_object": {o: np.array([p.get(o, np.nan) for p in per]) for o in objs},
-    }  # fmt: skip
+    }
 
 
 def smooth(y: np.ndarray, window: int) -> np.ndarray:
@@ -133,9 +135,15 @@ def _title(col: str, weights: dict[str, float] | None = None) -> str:
     return f"r: {term.replace('_', ' ')}" + ("" if w is None else f" (final weight {w:g})")
 
 
-def plot_runs(runs: dict[str, dict], evals: dict[str, dict | None], out: Path,
-              window: int = 1, per_term: bool = False, dpi: int = 120,
-              weights: dict[str, float] | None = None) -> list[Path]:  # fmt: skip
+def plot_runs(
+    runs: dict[str, dict],
+    evals: dict[str, dict | None],
+    out: Path,
+    window: int = 1,
+    per_term: bool = False,
+    dpi: int = 120,
+    weights: dict[str, float] | None = None,
+) -> list[Path]:
     """Write the figures; returns their paths. weights: reward scales shown in the titles."""
     plt = _pyplot()
     out.mkdir(parents=True, exist_ok=True)
@@ -154,7 +162,7 @@ def plot_runs(runs: dict[str, dict], evals: dict[str, dict | None], out: Path,
         ax.set_title(_title(col, weights), fontsize=10)
         ax.set_xlabel("environment steps")
         ax.grid(alpha=0.3)
-    for ax in list(axes.flat)[len(cols):]:
+    for ax in list(axes.flat)[len(cols) :]:
         ax.axis("off")
     if len(runs) > 1:
         axes.flat[0].legend(fontsize=8)
@@ -186,8 +194,15 @@ def plot_runs(runs: dict[str, dict], evals: dict[str, dict | None], out: Path,
         fig, (a1, a2) = plt.subplots(1, 2, figsize=(10, 3.8), sharey=True)
         for name, ev in have.items():
             for ax, x in ((a1, ev["steps"]), (a2, ev["wall_s"] / 60.0)):
-                ax.plot(x, ev["lift"], "o-", color=colour[name], linewidth=1.8, markersize=3,
-                        label=f"{name}: mean" if len(have) > 1 else "mean")  # fmt: skip
+                ax.plot(
+                    x,
+                    ev["lift"],
+                    "o-",
+                    color=colour[name],
+                    linewidth=1.8,
+                    markersize=3,
+                    label=f"{name}: mean" if len(have) > 1 else "mean",
+                )
                 for obj, y in ev["per_object"].items():
                     ax.plot(x, y, color=colour[name], alpha=0.35, linewidth=0.8)
                     if len(have) == 1 and len(x):
@@ -209,8 +224,13 @@ def plot_runs(runs: dict[str, dict], evals: dict[str, dict | None], out: Path,
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="grasp_plot", description=__doc__.split("\n")[0])
-    ap.add_argument("--run", nargs="+", required=True, metavar="DIR",
-                    help="run folder(s) of grasp_train (overlaid)")  # fmt: skip
+    ap.add_argument(
+        "--run",
+        nargs="+",
+        required=True,
+        metavar="DIR",
+        help="run folder(s) of grasp_train (overlaid)",
+    )
     ap.add_argument("--out", help="output folder (default: <first run>/plots)")
     ap.add_argument("--smooth", type=int, default=1, help="moving-average window (rollouts)")
     ap.add_argument("--per-term", action="store_true", help="also one PNG per curve")

@@ -107,8 +107,9 @@ def _mean(actor: torch.nn.Module, policy, obs: np.ndarray) -> np.ndarray:
         return actor(x).numpy().astype(np.float64)
 
 
-def collect(env, policy, learner, dc: DemoConfig, use_expert: bool,
-            rng: np.random.Generator | None = None):  # fmt: skip
+def collect(
+    env, policy, learner, dc: DemoConfig, use_expert: bool, rng: np.random.Generator | None = None
+):
     """One round: (obs, expert label, demonstrated?) for every interaction step of `env`'s
     rollouts, executing the expert (`use_expert`) or the learner (clipped, as deployed)."""
     from grasp_learning import trial
@@ -153,7 +154,7 @@ def fit(learner, policy, x, y, demo, dc: DemoConfig, rng: np.random.Generator) -
         order = rng.permutation(len(x))
         loss_sum, count = 0.0, 0
         for i in range(0, len(order), dc.batch_size):
-            b = torch.as_tensor(order[i:i + dc.batch_size])
+            b = torch.as_tensor(order[i : i + dc.batch_size])
             err = ((learner(xt[b]) - yt[b]) ** 2).sum(1)
             loss = (wt[b] * err).mean()
             opt.zero_grad()
@@ -174,8 +175,9 @@ def save(learner, policy, model_dir: Path, out: Path, card_extra: dict) -> Path:
     from grasp_policy_node.policy import CARD, WEIGHTS, LearnedPolicy
 
     src = load_file(str(model_dir / WEIGHTS))
-    tensors = {f"actor.{k}": v.detach().float().contiguous()
-               for k, v in learner.state_dict().items()}  # fmt: skip
+    tensors = {
+        f"actor.{k}": v.detach().float().contiguous() for k, v in learner.state_dict().items()
+    }
     tensors["obs_rms.mean"] = src["obs_rms.mean"]
     tensors["obs_rms.var"] = src["obs_rms.var"]
     out.mkdir(parents=True, exist_ok=True)
@@ -210,27 +212,53 @@ def run(model_dir: Path, env_cfg, out: Path, dc: DemoConfig, log=print) -> dict:
         xa, ya, da = (np.concatenate(p) for p in zip(*data, strict=True))
         loss = fit(learner, policy, xa, ya, da, dc, rng)
         # how far the learner is from its labels on the demonstrated steps (normalised units)
-        gap = float(np.abs(_mean(learner, policy, xa[da]).clip(-1, 1) - ya[da]).mean()) \
-            if da.any() else float("nan")  # fmt: skip
-        history.append({"round": r, "samples": int(len(xa)), "demo_samples": int(da.sum()),
-                        "loss": loss, "demo_abs_error": gap})  # fmt: skip
-        log(f"round {r}: {len(xa)} samples ({int(da.sum())} demonstrated), loss {loss:.4f}, "
-            f"mean |error| on demonstrated steps {gap:.3f}")
-    extra = {"demo_finetune": {"from": str(model_dir), "config": asdict(dc), "rounds": history,
-                               "wall_s": time.time() - t0, "git_commit": git_commit(),
-                               "method": "DAgger with a back-off-then-original-policy expert "
-                                         "(grasp_learning.reopen_demo)"}}  # fmt: skip
+        gap = (
+            float(np.abs(_mean(learner, policy, xa[da]).clip(-1, 1) - ya[da]).mean())
+            if da.any()
+            else float("nan")
+        )
+        history.append(
+            {
+                "round": r,
+                "samples": int(len(xa)),
+                "demo_samples": int(da.sum()),
+                "loss": loss,
+                "demo_abs_error": gap,
+            }
+        )
+        log(
+            f"round {r}: {len(xa)} samples ({int(da.sum())} demonstrated), loss {loss:.4f}, "
+            f"mean |error| on demonstrated steps {gap:.3f}"
+        )
+    extra = {
+        "demo_finetune": {
+            "from": str(model_dir),
+            "config": asdict(dc),
+            "rounds": history,
+            "wall_s": time.time() - t0,
+            "git_commit": git_commit(),
+            "method": "DAgger with a back-off-then-original-policy expert "
+            "(grasp_learning.reopen_demo)",
+        }
+    }
     save(learner, policy, model_dir, out, extra)
     return extra["demo_finetune"]
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m grasp_learning.reopen_demo",
-                                 description=__doc__.split("\n")[0])  # fmt: skip
-    ap.add_argument("--model", type=Path, default=Path("models/ppo_grasp"),
-                    help="the policy to start from (and the expert after the back-off)")
-    ap.add_argument("--config", help="experiment JSON whose env section to collect in "
-                                     "(default: the model card's)")  # fmt: skip
+    ap = argparse.ArgumentParser(
+        prog="python -m grasp_learning.reopen_demo", description=__doc__.split("\n")[0]
+    )
+    ap.add_argument(
+        "--model",
+        type=Path,
+        default=Path("models/ppo_grasp"),
+        help="the policy to start from (and the expert after the back-off)",
+    )
+    ap.add_argument(
+        "--config",
+        help="experiment JSON whose env section to collect in (default: the model card's)",
+    )
     ap.add_argument("--out", type=Path, required=True, help="model directory to write")
     for f in DemoConfig.__dataclass_fields__.values():
         ap.add_argument("--" + f.name.replace("_", "-"), type=type(f.default), default=f.default)

@@ -109,8 +109,14 @@ def enclosed_fraction(keypoints: np.ndarray, dense: np.ndarray, mask: np.ndarray
     i, j, k = _triples(p.shape[1])
     a = pt.take(i, 2)
     u, v = pt.take(j, 2) - a, pt.take(k, 2) - a  # (e, 3, T)
-    n = np.stack([u[:, 1] * v[:, 2] - u[:, 2] * v[:, 1], u[:, 2] * v[:, 0] - u[:, 0] * v[:, 2],
-                  u[:, 0] * v[:, 1] - u[:, 1] * v[:, 0]], axis=1)  # fmt: skip
+    n = np.stack(
+        [
+            u[:, 1] * v[:, 2] - u[:, 2] * v[:, 1],
+            u[:, 2] * v[:, 0] - u[:, 0] * v[:, 2],
+            u[:, 0] * v[:, 1] - u[:, 1] * v[:, 0],
+        ],
+        axis=1,
+    )
     size = np.sqrt((n * n).sum(1))  # (e, T): |n|, twice the triangle's area
     off = (n * a).sum(1)  # the triple's plane: n . x = off
     tol = HULL_TOL * size
@@ -127,8 +133,9 @@ def enclosed_fraction(keypoints: np.ndarray, dense: np.ndarray, mask: np.ndarray
     sgn = np.take_along_axis(sign, order, 1) * real
     normal = np.take_along_axis(n, order[:, None], 2) * sgn[:, None]  # (e, 3, F) outward
     # inside iff normal . x <= bound on every face; padding faces (0, 1) hold everywhere
-    bound = np.where(real, np.take_along_axis(off, order, 1) * sgn
-                     + np.take_along_axis(tol, order, 1), 1.0)  # fmt: skip
+    bound = np.where(
+        real, np.take_along_axis(off, order, 1) * sgn + np.take_along_axis(tol, order, 1), 1.0
+    )
     c = cand[envs]
     m = int(count[envs].max())
     first = np.argsort(~c, axis=1, kind="stable")[:, :m]  # each env's candidates first
@@ -161,9 +168,10 @@ def reward_terms(x: RewardInputs) -> dict[str, np.ndarray]:
         # extra: the trial runner's secured grasp, smoothed: the secured contacts, weighted by
         # exp(-speed relative to the hand / SECURE_SPEED), so a grip that slips pays less
         "held_still": (
-            np.zeros(len(seen)) if x.relative_speed is None
+            np.zeros(len(seen))
+            if x.relative_speed is None
             else x.secured_contacts * np.exp(-x.relative_speed / SECURE_SPEED)
-        ),  # fmt: skip
+        ),
         "self_collision": -x.self_collision.astype(float),
         # extra: a reach signal that does not fade with distance as r1's exp(-sum of 16 d) does
         "approach": np.where(seen, np.exp(-x.d.mean(1) / APPROACH_LENGTH), 0.0),

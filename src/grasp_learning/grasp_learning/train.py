@@ -126,17 +126,27 @@ def make_model(cfg: TrainConfig, venv):
     from stable_baselines3 import PPO
 
     return PPO(
-        "MlpPolicy", venv, learning_rate=cfg.learning_rate, n_steps=cfg.n_steps,
-        batch_size=cfg.batch_size, n_epochs=cfg.n_epochs, gamma=cfg.gamma,
-        gae_lambda=cfg.gae_lambda, clip_range=cfg.clip_range, ent_coef=cfg.ent_coef,
-        vf_coef=cfg.vf_coef, max_grad_norm=cfg.max_grad_norm, seed=cfg.seed, device="cpu",
+        "MlpPolicy",
+        venv,
+        learning_rate=cfg.learning_rate,
+        n_steps=cfg.n_steps,
+        batch_size=cfg.batch_size,
+        n_epochs=cfg.n_epochs,
+        gamma=cfg.gamma,
+        gae_lambda=cfg.gae_lambda,
+        clip_range=cfg.clip_range,
+        ent_coef=cfg.ent_coef,
+        vf_coef=cfg.vf_coef,
+        max_grad_norm=cfg.max_grad_norm,
+        seed=cfg.seed,
+        device="cpu",
         policy_kwargs={
             "net_arch": {"pi": list(cfg.hidden), "vf": list(cfg.hidden)},
             "activation_fn": {"tanh": torch.nn.Tanh, "relu": torch.nn.ReLU}[cfg.activation],
             "log_std_init": cfg.log_std_init,
         },
         verbose=0,
-    )  # fmt: skip
+    )
 
 
 def make_venv(cfg: TrainConfig):
@@ -150,8 +160,13 @@ def make_venv(cfg: TrainConfig):
         env = ParallelVecEnv(cfg.n_envs, cfg.env, seed=cfg.seed, n_workers=cfg.n_workers)
     else:
         env = GraspVecEnv(cfg.n_envs, cfg.env, seed=cfg.seed)
-    return VecNormalize(SB3VecEnv(env), norm_obs=True, norm_reward=cfg.normalize_reward,
-                        clip_obs=cfg.clip_obs, gamma=cfg.gamma)  # fmt: skip
+    return VecNormalize(
+        SB3VecEnv(env),
+        norm_obs=True,
+        norm_reward=cfg.normalize_reward,
+        clip_obs=cfg.clip_obs,
+        gamma=cfg.gamma,
+    )
 
 
 # ----------------------------------------------------------------------------- checkpoints
@@ -160,10 +175,14 @@ def save_checkpoint(path: Path, model, venv, state: dict) -> None:
     ckpt = {
         "policy": model.policy.state_dict(),
         "optimizer": model.policy.optimizer.state_dict(),
-        "obs_rms": {k: torch.as_tensor(np.asarray(getattr(venv.obs_rms, k), dtype=np.float64))
-                    for k in ("mean", "var", "count")},  # fmt: skip
-        "ret_rms": {k: torch.as_tensor(np.asarray(getattr(venv.ret_rms, k), dtype=np.float64))
-                    for k in ("mean", "var", "count")},  # fmt: skip
+        "obs_rms": {
+            k: torch.as_tensor(np.asarray(getattr(venv.obs_rms, k), dtype=np.float64))
+            for k in ("mean", "var", "count")
+        },
+        "ret_rms": {
+            k: torch.as_tensor(np.asarray(getattr(venv.ret_rms, k), dtype=np.float64))
+            for k in ("mean", "var", "count")
+        },
         "num_timesteps": int(model.num_timesteps),
         "state": json.dumps(state),
     }
@@ -235,17 +254,21 @@ def evaluate(model, venv, cfg: TrainConfig, out_dir: Path, card: dict) -> dict:
     policy = LearnedPolicy(out_dir)
     per_obj = {}
     for name in dict.fromkeys(objmod.base_name(n) for n in cfg.env.objects):
-        res = trial.run_trials(policy, objmod.load_object(name), "static",
-                               range(cfg.eval_trials), config=cfg.env)  # fmt: skip
+        res = trial.run_trials(
+            policy, objmod.load_object(name), "static", range(cfg.eval_trials), config=cfg.env
+        )
         per_obj[name] = float(np.mean([r.success for r in res]))
     out = {"lift_success": float(np.mean(list(per_obj.values()))), "per_object": per_obj}
     if cfg.eval_key_trials > 0:
         key = []
         for name in per_obj:
-            key += trial.run_trials(policy, objmod.load_object(name), "close_fingers",
-                                    range(EVAL_KEY_FIRST_TRIAL,
-                                          EVAL_KEY_FIRST_TRIAL + cfg.eval_key_trials),
-                                    config=cfg.env)  # fmt: skip
+            key += trial.run_trials(
+                policy,
+                objmod.load_object(name),
+                "close_fingers",
+                range(EVAL_KEY_FIRST_TRIAL, EVAL_KEY_FIRST_TRIAL + cfg.eval_key_trials),
+                config=cfg.env,
+            )
         out["close_fingers_recovered"] = trial.summarize(key)["recovered_fraction"]
     return out
 
@@ -263,8 +286,9 @@ def replaces_best(ev: dict, best: dict | None, max_lift: float, tolerance: float
 
 
 # ----------------------------------------------------------------------------- the loop
-def train(cfg: TrainConfig, run_dir: Path, resume: bool = False,
-          init_actor: Path | None = None) -> dict:
+def train(
+    cfg: TrainConfig, run_dir: Path, resume: bool = False, init_actor: Path | None = None
+) -> dict:
     from stable_baselines3.common.callbacks import BaseCallback
     from torch.utils.tensorboard import SummaryWriter
     from tqdm import tqdm
@@ -279,8 +303,14 @@ def train(cfg: TrainConfig, run_dir: Path, resume: bool = False,
     (run_dir / "config.json").write_text(json.dumps(cfg.to_dict(), indent=2) + "\n")
     venv = make_venv(cfg)
     model = make_model(cfg, venv)
-    state = {"wall_s": 0.0, "best_lift": -1.0, "last_eval": 0, "first_90_s": None,
-             "first_90_steps": None, "evals": []}  # fmt: skip
+    state = {
+        "wall_s": 0.0,
+        "best_lift": -1.0,
+        "last_eval": 0,
+        "first_90_s": None,
+        "first_90_steps": None,
+        "evals": [],
+    }
     ckpt_path = run_dir / "checkpoint.pt"
     if resume:
         if not ckpt_path.exists():
@@ -289,8 +319,10 @@ def train(cfg: TrainConfig, run_dir: Path, resume: bool = False,
         print(f"resumed at {model.num_timesteps} steps ({state['wall_s'] / 60:.1f} min)")
         if old_env is not None and old_env != cfg.env.to_dict():
             # another task: its best lift is not comparable, selection starts afresh
-            print(f"the environment config changed since the checkpoint; best lift so far "
-                  f"({state['best_lift']:.2f}) is not carried over")
+            print(
+                f"the environment config changed since the checkpoint; best lift so far "
+                f"({state['best_lift']:.2f}) is not carried over"
+            )
             state["best_lift"] = -1.0
             state["best_eval"] = None
     if init_actor is not None:
@@ -298,8 +330,10 @@ def train(cfg: TrainConfig, run_dir: Path, resume: bool = False,
             raise SystemExit("--init-actor needs --resume (the checkpoint gives the critic)")
         done = state.get("init_actor")
         if done and done.get("run") == str(run_dir):  # applied when this run began
-            print(f"--init-actor ignored: {done['from']} was loaded into {run_dir} at "
-                  f"{done['steps']} steps already")
+            print(
+                f"--init-actor ignored: {done['from']} was loaded into {run_dir} at "
+                f"{done['steps']} steps already"
+            )
         else:
             from grasp_learning.export import load_actor
             from grasp_policy_node.policy import PolicyLoadError
@@ -308,13 +342,19 @@ def train(cfg: TrainConfig, run_dir: Path, resume: bool = False,
                 load_actor(model, venv, init_actor)
             except (PolicyLoadError, ValueError, KeyError) as e:
                 raise SystemExit(f"--init-actor {init_actor}: {e}") from e
-            state["init_actor"] = {"from": str(init_actor), "steps": int(model.num_timesteps),
-                                   "run": str(run_dir)}  # fmt: skip
+            state["init_actor"] = {
+                "from": str(init_actor),
+                "steps": int(model.num_timesteps),
+                "run": str(run_dir),
+            }
             print(f"actor and observation statistics from {init_actor}")
     writer = SummaryWriter(str(run_dir / "tb"))
     csv_path = run_dir / "progress.csv"
-    columns = ["steps", "wall_s", "fps", "ep_return", "ep_length", "ep_self_collision"] + [
-        f"r/{t}" for t in TERMS] + ["policy_loss", "value_loss", "approx_kl", "std"]  # fmt: skip
+    columns = (
+        ["steps", "wall_s", "fps", "ep_return", "ep_length", "ep_self_collision"]
+        + [f"r/{t}" for t in TERMS]
+        + ["policy_loss", "value_loss", "approx_kl", "std"]
+    )
     new_csv = not (resume and csv_path.exists())
     if not new_csv:
         _extend_columns(csv_path, columns)
@@ -322,9 +362,12 @@ def train(cfg: TrainConfig, run_dir: Path, resume: bool = False,
     csv_out = csv.writer(csv_file)
     if new_csv:
         csv_out.writerow(columns)
-    card_base = {"config": cfg.to_dict(), "algorithm": "PPO (stable-baselines3)",
-                 "actor": {"hidden": list(cfg.hidden), "activation": cfg.activation},
-                 "normalize": {"clip_obs": cfg.clip_obs, "epsilon": 1e-8}}  # fmt: skip
+    card_base = {
+        "config": cfg.to_dict(),
+        "algorithm": "PPO (stable-baselines3)",
+        "actor": {"hidden": list(cfg.hidden), "activation": cfg.activation},
+        "normalize": {"clip_obs": cfg.clip_obs, "epsilon": 1e-8},
+    }
 
     class Monitor(BaseCallback):
         def _on_training_start(self) -> None:
@@ -332,8 +375,13 @@ def train(cfg: TrainConfig, run_dir: Path, resume: bool = False,
             self.t_ckpt = time.time()
             self.terms = {t: [] for t in TERMS}
             self.eps: list[dict] = []
-            self.bar = tqdm(total=cfg.total_timesteps, initial=self.model.num_timesteps,
-                            unit="step", dynamic_ncols=True, smoothing=0.05)  # fmt: skip
+            self.bar = tqdm(
+                total=cfg.total_timesteps,
+                initial=self.model.num_timesteps,
+                unit="step",
+                dynamic_ncols=True,
+                smoothing=0.05,
+            )
             self.steps0, self.tfps = self.model.num_timesteps, time.time()
 
         def _on_step(self) -> bool:
@@ -353,17 +401,20 @@ def train(cfg: TrainConfig, run_dir: Path, resume: bool = False,
             eps = self.eps[-200:]
             logs = self.model.logger.name_to_value
             row = {
-                "steps": n, "wall_s": round(state["wall_s"], 1), "fps": round(fps, 1),
+                "steps": n,
+                "wall_s": round(state["wall_s"], 1),
+                "fps": round(fps, 1),
                 "ep_return": np.mean([e["r"] for e in eps]) if eps else float("nan"),
                 "ep_length": np.mean([e["l"] for e in eps]) if eps else float("nan"),
-                "ep_self_collision": np.mean([e["self_collision"] for e in eps]) if eps
+                "ep_self_collision": np.mean([e["self_collision"] for e in eps])
+                if eps
                 else float("nan"),
                 **{f"r/{t}": float(np.mean(v)) if v else 0.0 for t, v in self.terms.items()},
                 "policy_loss": logs.get("train/policy_gradient_loss", float("nan")),
                 "value_loss": logs.get("train/value_loss", float("nan")),
                 "approx_kl": logs.get("train/approx_kl", float("nan")),
                 "std": float(torch.exp(self.model.policy.log_std.detach()).mean()),
-            }  # fmt: skip
+            }
             csv_out.writerow([row[c] for c in columns])
             csv_file.flush()
             for k, v in row.items():
@@ -373,20 +424,29 @@ def train(cfg: TrainConfig, run_dir: Path, resume: bool = False,
             self.eps = self.eps[-200:]
             best = state["best_lift"]
             last = state["evals"][-1]["lift_success"] if state["evals"] else -1.0
-            self.bar.set_postfix(fps=f"{fps:.0f}", ret=f"{row['ep_return']:.1f}",
-                                 lift="n/a" if last < 0 else f"{last:.2f}",
-                                 best="n/a" if best < 0 else f"{best:.2f}")  # fmt: skip
+            self.bar.set_postfix(
+                fps=f"{fps:.0f}",
+                ret=f"{row['ep_return']:.1f}",
+                lift="n/a" if last < 0 else f"{last:.2f}",
+                best="n/a" if best < 0 else f"{best:.2f}",
+            )
             if n - state["last_eval"] >= cfg.eval_every:
                 state["last_eval"] = n
-                card = {**card_base, "total_steps": n, "wall_s": state["wall_s"],
-                        "git_commit": commit}  # fmt: skip
+                card = {
+                    **card_base,
+                    "total_steps": n,
+                    "wall_s": state["wall_s"],
+                    "git_commit": commit,
+                }
                 ev = evaluate(self.model, self.training_env, cfg, run_dir / "last", card)
                 ev.update(steps=n, wall_s=state["wall_s"])
                 state["evals"].append(ev)
                 writer.add_scalar("eval/lift_success", ev["lift_success"], n)
                 with open(run_dir / "eval.csv", "a") as f:
-                    f.write(f"{n},{state['wall_s']:.1f},{ev['lift_success']:.3f},"
-                            f"{json.dumps(ev['per_object'])}\n")  # fmt: skip
+                    f.write(
+                        f"{n},{state['wall_s']:.1f},{ev['lift_success']:.3f},"
+                        f"{json.dumps(ev['per_object'])}\n"
+                    )
                 rec = ev.get("close_fingers_recovered")
                 if rec is not None:
                     writer.add_scalar("eval/close_fingers_recovered", rec, n)
@@ -395,8 +455,9 @@ def train(cfg: TrainConfig, run_dir: Path, resume: bool = False,
                 if ev["lift_success"] >= 0.9 and state["first_90_s"] is None:
                     state["first_90_s"], state["first_90_steps"] = state["wall_s"], n
                 state["best_lift"] = max(state["best_lift"], ev["lift_success"])
-                if replaces_best(ev, state.get("best_eval"), state["best_lift"],
-                                 cfg.select_tolerance):  # fmt: skip
+                if replaces_best(
+                    ev, state.get("best_eval"), state["best_lift"], cfg.select_tolerance
+                ):
                     state["best_eval"] = ev
                     if (run_dir / "best").exists():
                         shutil.rmtree(run_dir / "best")
@@ -405,8 +466,10 @@ def train(cfg: TrainConfig, run_dir: Path, resume: bool = False,
                     best = json.loads(card_path.read_text())
                     best["training_eval"] = ev
                     card_path.write_text(json.dumps(best, indent=2) + "\n")
-                tqdm.write(f"eval @ {n}: lift {ev['lift_success']:.2f} {ev['per_object']}"
-                           + ("" if rec is None else f"; close fingers recovered {rec:.2f}"))
+                tqdm.write(
+                    f"eval @ {n}: lift {ev['lift_success']:.2f} {ev['per_object']}"
+                    + ("" if rec is None else f"; close fingers recovered {rec:.2f}")
+                )
             if time.time() - self.t_ckpt > 60 * cfg.checkpoint_minutes:
                 save_checkpoint(ckpt_path, self.model, self.training_env, state)
                 self.t_ckpt = time.time()
@@ -423,8 +486,9 @@ def train(cfg: TrainConfig, run_dir: Path, resume: bool = False,
     try:
         remaining = cfg.total_timesteps - model.num_timesteps
         if remaining > 0:
-            model.learn(remaining, callback=Monitor(), reset_num_timesteps=not resume,
-                        progress_bar=False)  # fmt: skip
+            model.learn(
+                remaining, callback=Monitor(), reset_num_timesteps=not resume, progress_bar=False
+            )
     finally:
         signal.signal(signal.SIGINT, old[0])
         signal.signal(signal.SIGTERM, old[1])
@@ -432,8 +496,10 @@ def train(cfg: TrainConfig, run_dir: Path, resume: bool = False,
         csv_file.close()
         writer.close()
         venv.close()
-    print(f"{'stopped' if stop['now'] else 'done'} at {model.num_timesteps} steps, "
-          f"{state['wall_s'] / 60:.1f} min; checkpoint {ckpt_path}")  # fmt: skip
+    print(
+        f"{'stopped' if stop['now'] else 'done'} at {model.num_timesteps} steps, "
+        f"{state['wall_s'] / 60:.1f} min; checkpoint {ckpt_path}"
+    )
     return {"model": model, "venv": venv, "state": state}
 
 
@@ -442,9 +508,13 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--config", help="experiment JSON (configs/*.json); default: built-in")
     ap.add_argument("--run", default="runs/ppo_full", help="run directory (logs, checkpoints)")
     ap.add_argument("--resume", action="store_true", help="continue from <run>/checkpoint.pt")
-    ap.add_argument("--init-actor", type=Path, metavar="MODEL_DIR",
-                    help="with --resume, once per run directory: replace the checkpoint's "
-                         "actor and observation statistics by a shipped policy's (a warm start)")
+    ap.add_argument(
+        "--init-actor",
+        type=Path,
+        metavar="MODEL_DIR",
+        help="with --resume, once per run directory: replace the checkpoint's "
+        "actor and observation statistics by a shipped policy's (a warm start)",
+    )
     ap.add_argument("--total-timesteps", type=int, help="override total_timesteps")
     ap.add_argument("--export", help="after training, copy <run>/best to this model directory")
     args = ap.parse_args(argv)

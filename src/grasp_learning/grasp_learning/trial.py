@@ -82,8 +82,9 @@ class TrialResult:
 class GraspTracker:
     """Secured-grasp timing and failure bookkeeping of E trials (the definitions above)."""
 
-    def __init__(self, n: int, dt: float, failure_at_start: bool = False,
-                 needs_failure: bool = False):  # fmt: skip
+    def __init__(
+        self, n: int, dt: float, failure_at_start: bool = False, needs_failure: bool = False
+    ):
         self.dt = dt
         self.hold = np.zeros(n)
         self.secured_at = np.full(n, np.nan)
@@ -93,8 +94,9 @@ class GraspTracker:
         self.reopening = np.full(n, failure_at_start)  # between a failure and the open hand
         self.reopen_outer = np.zeros(n, bool)
 
-    def update(self, t: float, secure_now: np.ndarray, outer: np.ndarray,
-               prox: np.ndarray | None = None) -> None:  # fmt: skip
+    def update(
+        self, t: float, secure_now: np.ndarray, outer: np.ndarray, prox: np.ndarray | None = None
+    ) -> None:
         """One control step ending at time t: the condition now, outer contacts now, the
         proximal joint angles (E, 3) now (None: the reopening phases stay as they are)."""
         self.outer |= outer
@@ -160,8 +162,9 @@ def run_trials(
         raise ValueError(f"unknown test {test!r}: lift or shake")
     indices = list(indices)
     n = len(indices)
-    cfg = EnvConfig.from_dict({**(config or default_config()).to_dict(),
-                               "noise_sigma": NOISE_SIGMA if noise else 0.0})  # fmt: skip
+    cfg = EnvConfig.from_dict(
+        {**(config or default_config()).to_dict(), "noise_sigma": NOISE_SIGMA if noise else 0.0}
+    )
     env = GraspVecEnv(n, cfg, objects=[spec])
     seeds = prepare_trials(env, spec.name, task, indices)
     obs = env.reset()
@@ -170,8 +173,12 @@ def run_trials(
     active = np.ones(n, bool)
     ended: list[str | None] = [None] * n
     interaction = np.full(n, cfg.max_steps * dt)
-    track = GraspTracker(n, dt, failure_at_start=task in ("close_fingers", "shallow_grasp"),
-                         needs_failure=task == "reactive")  # fmt: skip
+    track = GraspTracker(
+        n,
+        dt,
+        failure_at_start=task in ("close_fingers", "shallow_grasp"),
+        needs_failure=task == "reactive",
+    )
     pushed = np.zeros(n, bool)
     push_rng = [np.random.default_rng([s, 1]) for s in seeds]
     held_action = np.zeros((n, 7))
@@ -201,15 +208,25 @@ def run_trials(
         rec = track.recovery_time(e, r.success)
         out.append(
             TrialResult(
-                obj=spec.name, task=task, index=i, seed=s, noise=noise, test=test,
-                success=r.success, reason=r.reason, time_held=r.time_held,
-                clearance=r.clearance, secured_at=sa, failure_at=fa, recovery_time=rec,
+                obj=spec.name,
+                task=task,
+                index=i,
+                seed=s,
+                noise=noise,
+                test=test,
+                success=r.success,
+                reason=r.reason,
+                time_held=r.time_held,
+                clearance=r.clearance,
+                secured_at=sa,
+                failure_at=fa,
+                recovery_time=rec,
                 outer_contact=bool(track.outer[e]),
                 reopen_outer_contact=None if fa is None else bool(track.reopen_outer[e]),
                 ended_early=ended[e],
                 interaction_s=float(interaction[e]),
             )
-        )  # fmt: skip
+        )
     return out
 
 
@@ -230,16 +247,16 @@ def summarize(results: list[TrialResult]) -> dict:
         # the key-state figure: reopened without touching the object with an outer surface
         # and reached a secured grasp whose lift succeeded (a recovery)
         "clean_reopen_success": float(
-            np.mean([r.recovery_time is not None and not r.reopen_outer_contact
-                     for r in results])
-        ),  # fmt: skip
+            np.mean([r.recovery_time is not None and not r.reopen_outer_contact for r in results])
+        ),
         # stricter: a recovery without any outer contact during the whole interaction
         "recovered_without_any_outer_contact": float(
             np.mean([r.recovery_time is not None and not r.outer_contact for r in results])
-        ),  # fmt: skip
+        ),
         "reopen_outer_contact_fraction": (
             float(np.mean([bool(r.reopen_outer_contact) for r in with_failure]))
-            if with_failure else None
-        ),  # fmt: skip
+            if with_failure
+            else None
+        ),
         "outer_contact_fraction": float(np.mean([r.outer_contact for r in results])),
     }

@@ -455,14 +455,16 @@ def keypoint_markers(
     spheres = Marker(header=_header(frame_id, stamp), ns=ns, id=0, type=Marker.SPHERE_LIST)
     spheres.pose.orientation.w = 1.0
     spheres.scale.x = spheres.scale.y = spheres.scale.z = 2.0 * radius
-    spheres.color = ColorRGBA(r=KEYPOINT_COLOR[0], g=KEYPOINT_COLOR[1],
-                              b=KEYPOINT_COLOR[2], a=KEYPOINT_COLOR[3])  # fmt: skip
+    spheres.color = ColorRGBA(
+        r=KEYPOINT_COLOR[0], g=KEYPOINT_COLOR[1], b=KEYPOINT_COLOR[2], a=KEYPOINT_COLOR[3]
+    )
     spheres.points = _points(kp)
     lines = Marker(header=_header(frame_id, stamp), ns=ns, id=1, type=Marker.LINE_LIST)
     lines.pose.orientation.w = 1.0
     lines.scale.x = line_width
-    lines.color = ColorRGBA(r=DISTANCE_COLOR[0], g=DISTANCE_COLOR[1],
-                            b=DISTANCE_COLOR[2], a=DISTANCE_COLOR[3])  # fmt: skip
+    lines.color = ColorRGBA(
+        r=DISTANCE_COLOR[0], g=DISTANCE_COLOR[1], b=DISTANCE_COLOR[2], a=DISTANCE_COLOR[3]
+    )
     ok = np.isfinite(kp).all(axis=1) & np.isfinite(nearest).all(axis=1)
     segments = np.stack([kp[ok], nearest[ok]], axis=1).reshape(-1, 3)  # a0, b0, a1, b1, ...
     lines.points = _points(segments)

@@ -47,10 +47,15 @@ LINK_MASS = {"knuckle": 0.05, "prox": 0.07, "dist": 0.04}  # kg each; the palm t
 # --- joints ----------------------------------------------------------------------------------
 FINGERS = ("f1", "f2", "f3")
 FINGER_JOINTS = (
-    "f1_spread", "f1_prox", "f1_dist",
-    "f2_spread", "f2_prox", "f2_dist",
-    "f3_prox", "f3_dist",
-)  # fmt: skip
+    "f1_spread",
+    "f1_prox",
+    "f1_dist",
+    "f2_spread",
+    "f2_prox",
+    "f2_dist",
+    "f3_prox",
+    "f3_dist",
+)
 WRIST_JOINTS = ("wrist_x", "wrist_y", "wrist_z", "wrist_yaw")
 ALL_JOINTS = WRIST_JOINTS + FINGER_JOINTS  # order of JointState messages and of the simulator
 
@@ -59,10 +64,15 @@ PROX_RANGE = (0.0, math.radians(140.0))
 DIST_RANGE = (0.0, math.radians(48.0))
 COUPLING = DIST_RANGE[1] / PROX_RANGE[1]  # distal/proximal angle ratio while unblocked (~0.343)
 JOINT_RANGES = {
-    "f1_spread": SPREAD_RANGE, "f2_spread": SPREAD_RANGE,
-    "f1_prox": PROX_RANGE, "f2_prox": PROX_RANGE, "f3_prox": PROX_RANGE,
-    "f1_dist": DIST_RANGE, "f2_dist": DIST_RANGE, "f3_dist": DIST_RANGE,
-}  # fmt: skip
+    "f1_spread": SPREAD_RANGE,
+    "f2_spread": SPREAD_RANGE,
+    "f1_prox": PROX_RANGE,
+    "f2_prox": PROX_RANGE,
+    "f3_prox": PROX_RANGE,
+    "f1_dist": DIST_RANGE,
+    "f2_dist": DIST_RANGE,
+    "f3_dist": DIST_RANGE,
+}
 
 # --- motors (the PD layer's four finger motors and four wrist axes) --------------------------
 FINGER_MOTORS = ("spread", "f1", "f2", "f3")  # targets: spread angle, proximal angles

@@ -101,17 +101,31 @@ _COLOURS = {"sim": "36", "perception": "35", "policy": "33", "rviz": "34"}
 class Child:
     """One node process: its output is read by a thread and printed with a prefix."""
 
-    def __init__(self, label: str, cmd: list[str], env: dict[str, str], cwd: Path,
-                 echo: Callable[[str], None], keep: int | None = 40) -> None:  # fmt: skip
+    def __init__(
+        self,
+        label: str,
+        cmd: list[str],
+        env: dict[str, str],
+        cwd: Path,
+        echo: Callable[[str], None],
+        keep: int | None = 40,
+    ) -> None:
         self.label = label
         self.cmd = cmd
         self.tail: deque[str] = deque(maxlen=keep)  # the last `keep` lines (None: all)
         # own process group: a terminal's Ctrl-C reaches the launcher only, which then stops
         # the nodes in order
         self.proc = subprocess.Popen(
-            cmd, env=env, cwd=str(cwd), stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-            stdin=subprocess.DEVNULL, text=True, bufsize=1, start_new_session=True,
-        )  # fmt: skip
+            cmd,
+            env=env,
+            cwd=str(cwd),
+            stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT,
+            stdin=subprocess.DEVNULL,
+            text=True,
+            bufsize=1,
+            start_new_session=True,
+        )
         self._echo = echo
         self._reader = threading.Thread(target=self._read, name=f"log-{label}", daemon=True)
         self._reader.start()
@@ -138,9 +152,15 @@ class Child:
         self._reader.join(timeout=timeout)
 
 
-def start_node(executable: str, domain_id: int, params_file: Path | None = None,
-               overrides: Sequence[str] = (), echo: Callable[[str], None] | None = None,
-               cwd: Path | None = None, keep: int | None = 40) -> Child:  # fmt: skip
+def start_node(
+    executable: str,
+    domain_id: int,
+    params_file: Path | None = None,
+    overrides: Sequence[str] = (),
+    echo: Callable[[str], None] | None = None,
+    cwd: Path | None = None,
+    keep: int | None = 40,
+) -> Child:
     """One of NODES as a child process on `domain_id` (localhost only), with the parameter
     file and `NAME:=VALUE` overrides; its output goes to `echo` (default: dropped) and is kept
     in `Child.tail`."""
@@ -155,14 +175,16 @@ def start_node(executable: str, domain_id: int, params_file: Path | None = None,
     env["RCUTILS_COLORIZED_OUTPUT"] = "0"
     env["RCUTILS_LOGGING_BUFFERED_STREAM"] = "1"
     env["PYTHONUNBUFFERED"] = "1"
-    return Child(label, cmd, env, cwd or repo_root() or Path.cwd(), echo or (lambda _: None),
-                 keep)  # fmt: skip
+    return Child(label, cmd, env, cwd or repo_root() or Path.cwd(), echo or (lambda _: None), keep)
 
 
 def stop_children(children: Sequence[Child], timeout: float, log: Callable[[str], None]) -> None:
     """SIGINT all, then SIGTERM the ones still running after `timeout`, then SIGKILL."""
-    for sig, name in ((signal.SIGINT, "SIGINT"), (signal.SIGTERM, "SIGTERM"),
-                      (signal.SIGKILL, "SIGKILL")):  # fmt: skip
+    for sig, name in (
+        (signal.SIGINT, "SIGINT"),
+        (signal.SIGTERM, "SIGTERM"),
+        (signal.SIGKILL, "SIGKILL"),
+    ):
         alive = [c for c in children if c.returncode is None]
         if not alive:
             break
@@ -210,8 +232,11 @@ class StackClient:
         self._lock = threading.Lock()
         self._touched = False
         self.context = Context()
-        rclpy.init(context=self.context, domain_id=self.domain_id,
-                   signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)  # fmt: skip
+        rclpy.init(
+            context=self.context,
+            domain_id=self.domain_id,
+            signal_handler_options=rclpy.signals.SignalHandlerOptions.NO,
+        )
         self.node = rclpy.create_node(self.name, context=self.context)
         self._clients = {
             contract.SRV_RESET: self.node.create_client(SetParameters, contract.SRV_RESET),
@@ -219,13 +244,14 @@ class StackClient:
             contract.SRV_LIFT_TEST: self.node.create_client(SetParameters, contract.SRV_LIFT_TEST),
             contract.SRV_STEP: self.node.create_client(Trigger, contract.SRV_STEP),
         }
-        self.node.create_subscription(String, services.CONTACT_STATE, self._on_contact,
-                                      qos.STATE_QOS)  # fmt: skip
-        self.node.create_subscription(String, services.OBJECT_INFO, self._on_info,
-                                      qos.LATCHED_QOS)  # fmt: skip
+        self.node.create_subscription(
+            String, services.CONTACT_STATE, self._on_contact, qos.STATE_QOS
+        )
+        self.node.create_subscription(String, services.OBJECT_INFO, self._on_info, qos.LATCHED_QOS)
         for _, _, exe in NODES:
-            self.node.create_subscription(String, f"/{exe}/stats",
-                                          lambda m, n=exe: self._on_stats(n, m), qos.STATE_QOS)
+            self.node.create_subscription(
+                String, f"/{exe}/stats", lambda m, n=exe: self._on_stats(n, m), qos.STATE_QOS
+            )
         self._executor = SingleThreadedExecutor(context=self.context)
         self._executor.add_node(self.node)
         self._thread = threading.Thread(target=self._spin, name="stack-client", daemon=True)
@@ -259,8 +285,9 @@ class StackClient:
             self._touched = True
             self.events.append(Event(t, f"first contact ({doc['links']} link(s))"))
         if doc.get("secured") and not (same and prev.get("secured")):
-            self.events.append(Event(t, "grasp secured (inner contacts held 0.3 s, object "
-                                        "at rest in the hand)"))  # fmt: skip
+            self.events.append(
+                Event(t, "grasp secured (inner contacts held 0.3 s, object at rest in the hand)")
+            )
         elif same and prev.get("secured") and not doc.get("secured"):
             self.events.append(Event(t, "grasp no longer secured"))
         if doc.get("disturbances", 0) > (prev.get("disturbances", 0) if same else 0):
@@ -289,8 +316,12 @@ class StackClient:
             pass
 
     # -- calls
-    def wait_ready(self, timeout: float, alive: Callable[[], None] | None = None,
-                   nodes: Sequence[str] | None = None) -> None:  # fmt: skip
+    def wait_ready(
+        self,
+        timeout: float,
+        alive: Callable[[], None] | None = None,
+        nodes: Sequence[str] | None = None,
+    ) -> None:
         """Until the nodes are in the graph, every service has a server and the pipeline's
         topics have their publishers and subscribers (so that no first message is lost)."""
         nodes = [exe for _, _, exe in NODES] if nodes is None else list(nodes)
@@ -376,8 +407,12 @@ class StackClient:
             self.events.append(Event(float(out["interaction_s"]), f"{test} test: {held}"))
         return out
 
-    def wait_for(self, predicate: Callable[[dict], bool], timeout: float,
-                 alive: Callable[[], None] | None = None) -> dict | None:  # fmt: skip
+    def wait_for(
+        self,
+        predicate: Callable[[dict], bool],
+        timeout: float,
+        alive: Callable[[], None] | None = None,
+    ) -> dict | None:
         """The first contact state (JSON of /grasp/contact_state) satisfying predicate, or
         None after `timeout` wall seconds."""
         deadline = time.monotonic() + timeout
@@ -419,8 +454,10 @@ def _describe_disturbance(out: dict) -> str:
     k = out["kind"]
     if k == "push":
         v = out["vector"]
-        return f"push: {math.sqrt(sum(x * x for x in v)):.2f} m/s towards ({v[0]:+.2f}, " \
-               f"{v[1]:+.2f}, {v[2]:+.2f})"  # fmt: skip
+        return (
+            f"push: {math.sqrt(sum(x * x for x in v)):.2f} m/s towards ({v[0]:+.2f}, "
+            f"{v[1]:+.2f}, {v[2]:+.2f})"
+        )
     if k == "force":
         return f"force {out['vector']} N for {out['duration']:g} s"
     return f"teleport to {out['position']}"
@@ -448,8 +485,12 @@ class DemoOptions:
     y: float | None = None
 
 
-def run_demo(client: StackClient, opt: DemoOptions, say: Callable[[str], None],
-             alive: Callable[[], None] | None = None) -> dict:  # fmt: skip
+def run_demo(
+    client: StackClient,
+    opt: DemoOptions,
+    say: Callable[[str], None],
+    alive: Callable[[], None] | None = None,
+) -> dict:
     """Reset, grasp, push mid-way, re-grasp, lift; returns a summary dict (see `success`)."""
     wall0 = time.monotonic()
     args: dict[str, Any] = {"object": opt.object, "motion": opt.motion, "seed": opt.seed}
@@ -466,43 +507,74 @@ def run_demo(client: StackClient, opt: DemoOptions, say: Callable[[str], None],
     # hand within push_distance (the trial runner's reactive trigger), whatever this client's
     # timing; horizontal, at push_angle in the palm frame (x = the approach direction)
     ang = math.radians(opt.push_angle)
-    client.disturb(kind="push", vector=[opt.push_speed * math.cos(ang),
-                   opt.push_speed * math.sin(ang), 0.0], frame="palm",
-                   within=opt.push_distance, latest=opt.push_after)  # fmt: skip
-    c = client.wait_for(lambda c: this_episode(c) and (
-        c.get("disturbance") is not None or c.get("finished")), 120.0, alive)  # fmt: skip
+    client.disturb(
+        kind="push",
+        vector=[opt.push_speed * math.cos(ang), opt.push_speed * math.sin(ang), 0.0],
+        frame="palm",
+        within=opt.push_distance,
+        latest=opt.push_after,
+    )
+    c = client.wait_for(
+        lambda c: this_episode(c) and (c.get("disturbance") is not None or c.get("finished")),
+        120.0,
+        alive,
+    )
     if c is None:
         raise StackError("the episode does not advance (no /grasp/contact_state)")
     out = c.get("disturbance")
     if out is None:
         raise StackError("the episode finished before the armed push fired")
-    say(f"t = {out['t']:.2f} s: {_describe_disturbance(out)} (hand-object distance "
-        f"{out['distance'] * 100:.1f} cm)")  # fmt: skip
+    say(
+        f"t = {out['t']:.2f} s: {_describe_disturbance(out)} (hand-object distance "
+        f"{out['distance'] * 100:.1f} cm)"
+    )
     pushed_t = out["t"]
     secured = client.wait_for(
-        lambda c: this_episode(c) and (
-            (c.get("secured") and c.get("secured_at") is not None and c["secured_at"] >= pushed_t
-             and c["t"] >= c["secured_at"] + opt.settle_s) or c["t"] >= opt.episode_s),
-        120.0, alive,
-    )  # fmt: skip
+        lambda c: (
+            this_episode(c)
+            and (
+                (
+                    c.get("secured")
+                    and c.get("secured_at") is not None
+                    and c["secured_at"] >= pushed_t
+                    and c["t"] >= c["secured_at"] + opt.settle_s
+                )
+                or c["t"] >= opt.episode_s
+            )
+        ),
+        120.0,
+        alive,
+    )
     if secured is None:
         raise StackError("the episode does not advance (no /grasp/contact_state)")
     if secured.get("secured"):
-        say(f"t = {secured['t']:.2f} s: re-grasp secured {secured['secured_at'] - pushed_t:.2f} s "
-            "after the push: lift test")  # fmt: skip
+        say(
+            f"t = {secured['t']:.2f} s: re-grasp secured {secured['secured_at'] - pushed_t:.2f} s "
+            "after the push: lift test"
+        )
     elif secured.get("secured_at") is not None and secured["secured_at"] >= pushed_t:
         sa = secured["secured_at"]
-        say(f"t = {secured['t']:.2f} s: re-grasp secured at {sa:.2f} s ({sa - pushed_t:.2f} s "
+        say(
+            f"t = {secured['t']:.2f} s: re-grasp secured at {sa:.2f} s ({sa - pushed_t:.2f} s "
             f"after the push) but not held still for {opt.settle_s:g} s since: lift test at the "
-            "interaction's end")  # fmt: skip
+            "interaction's end"
+        )
     else:
-        say(f"t = {secured['t']:.2f} s: no secured grasp after the push within "
-            f"{opt.episode_s:g} s: lift test anyway")  # fmt: skip
+        say(
+            f"t = {secured['t']:.2f} s: no secured grasp after the push within "
+            f"{opt.episode_s:g} s: lift test anyway"
+        )
     res = client.lift_test(test=opt.test, seed=opt.seed)
     wall = time.monotonic() - wall0
-    return {"info": info, "push": out, "lift": res, "wall_s": wall,
-            "sim_s": res["interaction_s"] + 10.0, "success": bool(res["success"]),
-            "timeline": [(e.t, e.what) for e in client.timeline()]}  # fmt: skip
+    return {
+        "info": info,
+        "push": out,
+        "lift": res,
+        "wall_s": wall,
+        "sim_s": res["interaction_s"] + 10.0,
+        "success": bool(res["success"]),
+        "timeline": [(e.t, e.what) for e in client.timeline()],
+    }
 
 
 def print_summary(summary: dict, say: Callable[[str], None]) -> None:
@@ -511,15 +583,19 @@ def print_summary(summary: dict, say: Callable[[str], None]) -> None:
     for t, what in summary["timeline"]:
         say(f"  {t:6.2f} s  {what}")
     rec = lift.get("recovery_time")
-    say(f"{lift['test']} test: {'SUCCESS' if lift['success'] else 'FAILED'} ({lift['reason']}): "
+    say(
+        f"{lift['test']} test: {'SUCCESS' if lift['success'] else 'FAILED'} ({lift['reason']}): "
         f"held {lift['time_held']:.2f} s, clearance {lift['clearance'] * 100:.1f} cm"
-        + (f", recovered {rec:.2f} s after the push" if rec is not None else ""))  # fmt: skip
+        + (f", recovered {rec:.2f} s after the push" if rec is not None else "")
+    )
     lift_wall = float(lift.get("wall_s") or 0.0)
     inter_wall = max(summary["wall_s"] - lift_wall, 1e-9)
     rtf = lift["interaction_s"] / inter_wall
-    say(f"took {summary['wall_s']:.1f} s wall: {lift['interaction_s']:.2f} s of interaction "
+    say(
+        f"took {summary['wall_s']:.1f} s wall: {lift['interaction_s']:.2f} s of interaction "
         f"(sim time) in {inter_wall:.1f} s (real-time factor {rtf:.1f}), then the "
-        f"{lift['test']} test's 10 s in {lift_wall:.1f} s")  # fmt: skip
+        f"{lift['test']} test's 10 s in {lift_wall:.1f} s"
+    )
 
 
 # --- command line ----------------------------------------------------------------------------
@@ -528,39 +604,71 @@ def _parse_set(values: Sequence[str]) -> dict[str, list[str]]:
     for v in values:
         node, sep, rest = v.partition(":")
         if not sep or ":=" not in rest or node not in out:
-            raise SystemExit(f"grasp_launch: --set {v!r}: expected NODE:NAME:=VALUE with NODE one "
-                             f"of {', '.join(out)}")  # fmt: skip
+            raise SystemExit(
+                f"grasp_launch: --set {v!r}: expected NODE:NAME:=VALUE with NODE one "
+                f"of {', '.join(out)}"
+            )
         out[node].append(rest)
     return out
 
 
 def build_parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(prog="grasp_launch", description=__doc__.split("\n\n")[0],
-                                 formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--headless", action="store_true",
-                    help="no GUI (otherwise rviz2 is started too when it is installed)")
+    ap = argparse.ArgumentParser(
+        prog="grasp_launch",
+        description=__doc__.split("\n\n")[0],
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    ap.add_argument(
+        "--headless",
+        action="store_true",
+        help="no GUI (otherwise rviz2 is started too when it is installed)",
+    )
     ap.add_argument("--scenario", choices=("demo", "none"), default="demo")
-    ap.add_argument("--policy", choices=("auto", "learned", "scripted"), default="auto",
-                    help="auto: the learned policy when --model-dir holds one, else scripted")
+    ap.add_argument(
+        "--policy",
+        choices=("auto", "learned", "scripted"),
+        default="auto",
+        help="auto: the learned policy when --model-dir holds one, else scripted",
+    )
     ap.add_argument("--model-dir", default=DEFAULT_MODEL)
-    ap.add_argument("--params-file", type=Path, default=None,
-                    help="default: config/stack.yaml")
-    ap.add_argument("--domain-id", type=int, default=None,
-                    help="ROS_DOMAIN_ID of the stack (default: $ROS_DOMAIN_ID or 0)")
+    ap.add_argument("--params-file", type=Path, default=None, help="default: config/stack.yaml")
+    ap.add_argument(
+        "--domain-id",
+        type=int,
+        default=None,
+        help="ROS_DOMAIN_ID of the stack (default: $ROS_DOMAIN_ID or 0)",
+    )
     ap.add_argument("--object", default="cube")
     ap.add_argument("--motion", choices=("carried", "slide"), default="carried")
     ap.add_argument("--seed", type=int, default=DemoOptions.seed)
-    ap.add_argument("--push-speed", type=float, default=DemoOptions.push_speed,
-                    help="m/s of the mid-way push")
-    ap.add_argument("--push-angle", type=float, default=DemoOptions.push_angle,
-                    help="direction of the push in the palm frame (deg; 90 = towards finger 3)")
+    ap.add_argument(
+        "--push-speed", type=float, default=DemoOptions.push_speed, help="m/s of the mid-way push"
+    )
+    ap.add_argument(
+        "--push-angle",
+        type=float,
+        default=DemoOptions.push_angle,
+        help="direction of the push in the palm frame (deg; 90 = towards finger 3)",
+    )
     ap.add_argument("--test", choices=("lift", "shake"), default="lift")
-    ap.add_argument("--real-time-factor", type=float, default=None,
-                    help="sim_node real_time_factor (a cap in lockstep; 0 = unlimited)")
-    ap.add_argument("--free-running", action="store_true",
-                    help="sim_node without lockstep (paced by the real-time factor only)")
-    ap.add_argument("--set", action="append", default=[], metavar="NODE:NAME:=VALUE",
-                    help="a parameter override, e.g. sim_node:real_time_factor:=2.0")
+    ap.add_argument(
+        "--real-time-factor",
+        type=float,
+        default=None,
+        help="sim_node real_time_factor (a cap in lockstep; 0 = unlimited)",
+    )
+    ap.add_argument(
+        "--free-running",
+        action="store_true",
+        help="sim_node without lockstep (paced by the real-time factor only)",
+    )
+    ap.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="NODE:NAME:=VALUE",
+        help="a parameter override, e.g. sim_node:real_time_factor:=2.0",
+    )
     ap.add_argument("--start-timeout", type=float, default=90.0)
     ap.add_argument("--stop-timeout", type=float, default=5.0)
     ap.add_argument("--quiet-nodes", action="store_true", help="do not show the nodes' output")
@@ -588,6 +696,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     say = echo("launch")
     if args.quiet_nodes:
+
         def say(line: str) -> None:  # noqa: F811 - the launcher's own lines always show
             with out_lock:
                 print("[launch] " + line, flush=True)
@@ -607,8 +716,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     if policy == "auto":
         policy = "learned" if (model_dir / "policy.json").is_file() else "scripted"
         if policy == "scripted":
-            say(f"no learned model in {model_dir}: using the scripted baseline "
-                "(--policy learned to insist)")  # fmt: skip
+            say(
+                f"no learned model in {model_dir}: using the scripted baseline "
+                "(--policy learned to insist)"
+            )
     node_args = {exe: [] for _, _, exe in NODES}
     node_args["policy_node"] += [f"policy:={policy}", f"model_dir:={model_dir}"]
     if args.real_time_factor is not None:
@@ -619,8 +730,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     for exe, extra in overrides.items():
         node_args[exe] += extra
 
-    domain = args.domain_id if args.domain_id is not None else int(
-        os.environ.get("ROS_DOMAIN_ID", "0") or 0)  # fmt: skip
+    domain = (
+        args.domain_id
+        if args.domain_id is not None
+        else int(os.environ.get("ROS_DOMAIN_ID", "0") or 0)
+    )
     try:
         env = contract.ros_env(domain)
     except ValueError as e:
@@ -661,17 +775,24 @@ def main(argv: Sequence[str] | None = None) -> int:
         def alive() -> None:
             for c in children[:3]:
                 if c.returncode is not None:
-                    raise StackError(f"{c.label} exited with code {c.returncode}:\n    "
-                                     + "\n    ".join(list(c.tail)[-8:]))  # fmt: skip
+                    raise StackError(
+                        f"{c.label} exited with code {c.returncode}:\n    "
+                        + "\n    ".join(list(c.tail)[-8:])
+                    )
 
         contract.apply_ros_env(domain)
         client = StackClient(domain_id=domain)
         client.wait_ready(args.start_timeout, alive)
         say("stack up: " + ", ".join(f"{c.label} (pid {c.proc.pid})" for c in children))
         if args.scenario == "demo":
-            opt = DemoOptions(object=args.object, motion=args.motion, seed=args.seed,
-                              push_speed=args.push_speed, push_angle=args.push_angle,
-                              test=args.test)  # fmt: skip
+            opt = DemoOptions(
+                object=args.object,
+                motion=args.motion,
+                seed=args.seed,
+                push_speed=args.push_speed,
+                push_angle=args.push_angle,
+                test=args.test,
+            )
             summary = run_demo(client, opt, say, alive)
             print_summary(summary, say)
             rc = EXIT_OK if summary["success"] else EXIT_FAILED

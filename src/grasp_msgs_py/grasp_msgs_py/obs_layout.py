@@ -75,8 +75,14 @@ def describe() -> dict:
         "version": VERSION,
         "size": SIZE,
         "fields": [
-            {"name": f.name, "shape": list(f.shape), "unit": f.unit, "doc": f.doc,
-             "start": SLICES[f.name].start, "stop": SLICES[f.name].stop}
+            {
+                "name": f.name,
+                "shape": list(f.shape),
+                "unit": f.unit,
+                "doc": f.doc,
+                "start": SLICES[f.name].start,
+                "stop": SLICES[f.name].stop,
+            }
             for f in FIELDS
         ],
-    }  # fmt: skip
+    }

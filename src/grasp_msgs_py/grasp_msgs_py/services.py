@@ -183,19 +183,42 @@ def describe(schema: Sequence[Arg]) -> str:
 # --- /grasp/reset ----------------------------------------------------------------------------
 RESET_ARGS: tuple[Arg, ...] = (
     Arg("object", "str", "object name (e.g. cube, 005_tomato_soup_can) or a mesh file path"),
-    Arg("x", "float", "object x in the world frame (m); with y, else sampled", None, None,
-        *X_RANGE),
-    Arg("y", "float", "object y in the world frame (m); with x, else sampled", None, None,
-        *Y_RANGE),
-    Arg("yaw", "float", "object yaw about world z (rad); else sampled", None, None,
-        -4 * math.pi, 4 * math.pi),
-    Arg("seed", "int", "seed of everything sampled in this episode; else the node's next", None,
-        None, 0, 2**63 - 1),
+    Arg(
+        "x", "float", "object x in the world frame (m); with y, else sampled", None, None, *X_RANGE
+    ),
+    Arg(
+        "y", "float", "object y in the world frame (m); with x, else sampled", None, None, *Y_RANGE
+    ),
+    Arg(
+        "yaw",
+        "float",
+        "object yaw about world z (rad); else sampled",
+        None,
+        None,
+        -4 * math.pi,
+        4 * math.pi,
+    ),
+    Arg(
+        "seed",
+        "int",
+        "seed of everything sampled in this episode; else the node's next",
+        None,
+        None,
+        0,
+        2**63 - 1,
+    ),
     Arg("motion", "str", "object motion", "static", MOTIONS),
-    Arg("velocity", "vector", "initial (slide) or held (carried) planar velocity (m/s); "
-        "else sampled", None, None, lengths=(2,), norm_max=MAX_OBJECT_SPEED),
+    Arg(
+        "velocity",
+        "vector",
+        "initial (slide) or held (carried) planar velocity (m/s); else sampled",
+        None,
+        None,
+        lengths=(2,),
+        norm_max=MAX_OBJECT_SPEED,
+    ),
     Arg("initial_state", "str", "episode start", "normal", INITIAL_STATES),
-)  # fmt: skip
+)
 
 
 @dataclass
@@ -243,15 +266,18 @@ def parse_reset(args: Mapping[str, Any]) -> ResetRequest:
     return req
 
 
-def clear_of_hand(x: float, y: float, radius: float, footprint: tuple[float, float],
-                  min_distance: float) -> str | None:  # fmt: skip
+def clear_of_hand(
+    x: float, y: float, radius: float, footprint: tuple[float, float], min_distance: float
+) -> str | None:
     """Why an object of footprint `radius` at (x, y) may not start there, or None if it may:
     it must not overlap the open hand's rectangle [0, fx] x [-fy, fy] in front of the palm
     (placement.HAND_FOOTPRINT) nor come closer than `min_distance` to the palm centre."""
     fx, fy = footprint
     if math.hypot(x, y) - radius < min_distance - 1e-9:
-        return (f"x, y = {x:g}, {y:g}: the object (radius {radius:.3f} m) would start closer than "
-                f"{min_distance:g} m to the palm")  # fmt: skip
+        return (
+            f"x, y = {x:g}, {y:g}: the object (radius {radius:.3f} m) would start closer than "
+            f"{min_distance:g} m to the palm"
+        )
     dx = max(0.0, x - fx)
     dy = max(0.0, abs(y) - fy)
     if x > -radius and math.hypot(dx, dy) < radius + 0.005:
@@ -262,21 +288,57 @@ def clear_of_hand(x: float, y: float, radius: float, footprint: tuple[float, flo
 # --- /grasp/disturb --------------------------------------------------------------------------
 DISTURB_ARGS: tuple[Arg, ...] = (
     Arg("kind", "str", "what to do to the object", _REQUIRED, DISTURB_KINDS),
-    Arg("vector", "vector", "push: velocity change (m/s); force: force (N); in `frame`",
-        lengths=(3,)),
-    Arg("duration", "float", "force: how long (s); push: spread over this long (0 = at once)",
-        None, None, 0.0, MAX_DURATION),
+    Arg(
+        "vector",
+        "vector",
+        "push: velocity change (m/s); force: force (N); in `frame`",
+        lengths=(3,),
+    ),
+    Arg(
+        "duration",
+        "float",
+        "force: how long (s); push: spread over this long (0 = at once)",
+        None,
+        None,
+        0.0,
+        MAX_DURATION,
+    ),
     Arg("position", "vector", "teleport: object body origin (m), world frame", lengths=(3,)),
-    Arg("quat", "vector", "teleport: orientation w, x, y, z (normalised); else unchanged",
-        lengths=(4,)),
-    Arg("frame", "str", "push, force: the vector's frame: world, or palm (x = the approach "
-        "direction, z up; rotated by the wrist yaw when it is applied)", None, FRAMES),
-    Arg("within", "float", "push: arm it; it fires at the end of the first control period "
+    Arg(
+        "quat",
+        "vector",
+        "teleport: orientation w, x, y, z (normalised); else unchanged",
+        lengths=(4,),
+    ),
+    Arg(
+        "frame",
+        "str",
+        "push, force: the vector's frame: world, or palm (x = the approach "
+        "direction, z up; rotated by the wrist yaw when it is applied)",
+        None,
+        FRAMES,
+    ),
+    Arg(
+        "within",
+        "float",
+        "push: arm it; it fires at the end of the first control period "
         "with the hand's key points within this distance (m) of the object (the reactive "
-        "task's trigger), not now", None, None, 0.0, MAX_WITHIN),
-    Arg("latest", "float", "push with within: fire at this episode time (s) at the latest",
-        None, None, 0.0, 60.0),
-)  # fmt: skip
+        "task's trigger), not now",
+        None,
+        None,
+        0.0,
+        MAX_WITHIN,
+    ),
+    Arg(
+        "latest",
+        "float",
+        "push with within: fire at this episode time (s) at the latest",
+        None,
+        None,
+        0.0,
+        60.0,
+    ),
+)
 _DISTURB_USES = {
     "push": ({"vector"}, {"duration", "frame", "within", "latest"}),  # (required, optional)
     "force": ({"vector", "duration"}, {"frame"}),

@@ -47,9 +47,12 @@ def watch_sigint() -> None:
 def _arm_deadline() -> None:
     def force_exit() -> None:
         try:  # stderr may be gone (a parent that died first): exit all the same
-            print(f"{os.path.basename(sys.argv[0])}: shutdown did not finish within "
-                  f"{STOP_DEADLINE_S:g} s of the stop request; exiting", file=sys.stderr,
-                  flush=True)  # fmt: skip
+            print(
+                f"{os.path.basename(sys.argv[0])}: shutdown did not finish within "
+                f"{STOP_DEADLINE_S:g} s of the stop request; exiting",
+                file=sys.stderr,
+                flush=True,
+            )
         finally:
             os._exit(0)
 

@@ -44,10 +44,14 @@ def generate_launch_description():
         )
     return LaunchDescription(
         [
-            DeclareLaunchArgument("params_file", default_value=default_params,
-                                  description="the stack's parameter file"),
-            DeclareLaunchArgument("policy", default_value="learned",
-                                  description="learned | scripted"),
+            DeclareLaunchArgument(
+                "params_file",
+                default_value=default_params,
+                description="the stack's parameter file",
+            ),
+            DeclareLaunchArgument(
+                "policy", default_value="learned", description="learned | scripted"
+            ),
             *nodes,
         ]
     )

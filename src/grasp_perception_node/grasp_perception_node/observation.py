@@ -161,8 +161,10 @@ class Perception:
         q = np.asarray(q, dtype=float).reshape(n_env, N_Q)
         wrist = np.asarray(wrist, dtype=float).reshape(n_env, 4)
         tau = np.asarray(tau_normalised, dtype=float).reshape(n_env, N_TAU)
-        colour = obj_rgb if obj_rgb is not None else (
-            self.obj_rgb if rows is None else self.obj_rgb[rows]
+        colour = (
+            obj_rgb
+            if obj_rgb is not None
+            else (self.obj_rgb if rows is None else self.obj_rgb[rows])
         )
 
         if self.noise_sigma > 0.0:

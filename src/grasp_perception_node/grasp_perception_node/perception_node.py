@@ -54,8 +54,9 @@ MAX_PENDING = 8  # unpaired cloud instants kept
 JS_HISTORY = 64  # joint states kept for pairing (0.64 s at 100 Hz)
 
 
-def _descriptor(description: str, lo: float | None = None, hi: float | None = None,
-                read_only: bool = True) -> ParameterDescriptor:  # fmt: skip
+def _descriptor(
+    description: str, lo: float | None = None, hi: float | None = None, read_only: bool = True
+) -> ParameterDescriptor:
     d = ParameterDescriptor(description=description, read_only=read_only)
     if lo is not None:
         d.floating_point_range = [FloatingPointRange(from_value=lo, to_value=hi, step=0.0)]
@@ -66,22 +67,47 @@ class PerceptionNode(Node):
     def __init__(self, **kwargs) -> None:
         super().__init__("perception_node", **kwargs)
         p = self.declare_parameter
-        p("noise_sigma", 0.0, _descriptor("Eq. 7 noise sigma on the raw merged cloud (m); 0 = off",
-                                          0.0, 0.1))  # fmt: skip
+        p(
+            "noise_sigma",
+            0.0,
+            _descriptor("Eq. 7 noise sigma on the raw merged cloud (m); 0 = off", 0.0, 0.1),
+        )
         p("noise_seed", 0, _descriptor("seed of the noise stream"))
-        p("filter_rate_hz", contract.CLOUD_RATE_HZ, _descriptor(
-            "rate the q / tau low-pass filters are discretised for (= the cloud rate)",
-            0.1, 1000.0))
-        p("q_cutoff_hz", DEFAULT_CUTOFFS["q"], _descriptor("cut-off of the finger-angle filter",
-                                                           0.01, 1000.0))  # fmt: skip
-        p("tau_cutoff_hz", DEFAULT_CUTOFFS["tau"], _descriptor("cut-off of the torque filter",
-                                                               0.01, 1000.0))  # fmt: skip
+        p(
+            "filter_rate_hz",
+            contract.CLOUD_RATE_HZ,
+            _descriptor(
+                "rate the q / tau low-pass filters are discretised for (= the cloud rate)",
+                0.1,
+                1000.0,
+            ),
+        )
+        p(
+            "q_cutoff_hz",
+            DEFAULT_CUTOFFS["q"],
+            _descriptor("cut-off of the finger-angle filter", 0.01, 1000.0),
+        )
+        p(
+            "tau_cutoff_hz",
+            DEFAULT_CUTOFFS["tau"],
+            _descriptor("cut-off of the torque filter", 0.01, 1000.0),
+        )
         p("color_tol", COLOR_TOL, _descriptor("segmentation: max per-channel colour difference"))
-        p("publish_debug", True, _descriptor(
-            "publish the 32-point cloud and key-point markers (only while someone subscribes)"))
+        p(
+            "publish_debug",
+            True,
+            _descriptor(
+                "publish the 32-point cloud and key-point markers (only while someone subscribes)"
+            ),
+        )
         p("stats_period_s", 2.0, _descriptor("period of ~/stats (wall s)", 0.1, 3600.0))
-        p("log_throttle_s", 2.0, _descriptor(
-            "the same kind of bad input is logged at most once per this (wall s)", 0.0, 3600.0))
+        p(
+            "log_throttle_s",
+            2.0,
+            _descriptor(
+                "the same kind of bad input is logged at most once per this (wall s)", 0.0, 3600.0
+            ),
+        )
         g = lambda n: self.get_parameter(n).value  # noqa: E731
         sigma = float(g("noise_sigma"))
         self.core_args = dict(
@@ -94,8 +120,14 @@ class PerceptionNode(Node):
         self.perception: Perception | None = None
         self.publish_debug = bool(g("publish_debug"))
         self.drops = services.DropLog(self.get_logger().error, float(g("log_throttle_s")))
-        self.counts = {"pairs": 0, "observations": 0, "repeated": 0, "inexact_joint_state": 0,
-                       "episodes": 0, "waiting_for_object_info": 0}  # fmt: skip
+        self.counts = {
+            "pairs": 0,
+            "observations": 0,
+            "repeated": 0,
+            "inexact_joint_state": 0,
+            "episodes": 0,
+            "waiting_for_object_info": 0,
+        }
         self.last_ns = -1
         self.proc_ms: deque[float] = deque(maxlen=200)
 
@@ -109,25 +141,32 @@ class PerceptionNode(Node):
         self._state = ""
 
         t = qos.TOPIC_QOS
-        self.pub_obs = self.create_publisher(JointState, contract.OBSERVATION,
-                                             t[contract.OBSERVATION])  # fmt: skip
-        self.pub_layout = self.create_publisher(String, contract.OBSERVATION_LAYOUT,
-                                                t[contract.OBSERVATION_LAYOUT])  # fmt: skip
-        self.pub_points = self.create_publisher(PointCloud2, contract.DOWNSAMPLED_POINTS,
-                                                t[contract.DOWNSAMPLED_POINTS])  # fmt: skip
-        self.pub_markers = self.create_publisher(MarkerArray, contract.KEYPOINT_MARKERS,
-                                                 t[contract.KEYPOINT_MARKERS])  # fmt: skip
+        self.pub_obs = self.create_publisher(
+            JointState, contract.OBSERVATION, t[contract.OBSERVATION]
+        )
+        self.pub_layout = self.create_publisher(
+            String, contract.OBSERVATION_LAYOUT, t[contract.OBSERVATION_LAYOUT]
+        )
+        self.pub_points = self.create_publisher(
+            PointCloud2, contract.DOWNSAMPLED_POINTS, t[contract.DOWNSAMPLED_POINTS]
+        )
+        self.pub_markers = self.create_publisher(
+            MarkerArray, contract.KEYPOINT_MARKERS, t[contract.KEYPOINT_MARKERS]
+        )
         self.pub_stats = self.create_publisher(String, services.STATS, qos.STATE_QOS)
         self.pub_layout.publish(cv.layout_to_msg(obs_layout.describe(), obs_layout.entry_names()))
         # object info first: of messages ready together the executor takes the subscriptions in
         # creation order, so a reset's info (published just before its first frame) comes first
-        self.create_subscription(String, services.OBJECT_INFO, self._on_object_info,
-                                 qos.LATCHED_QOS)  # fmt: skip
+        self.create_subscription(
+            String, services.OBJECT_INFO, self._on_object_info, qos.LATCHED_QOS
+        )
         for ci, topic in enumerate(contract.CAMERA_POINTS):
-            self.create_subscription(PointCloud2, topic, lambda m, ci=ci: self._on_cloud(ci, m),
-                                     t[topic])  # fmt: skip
-        self.create_subscription(JointState, contract.JOINT_STATES, self._on_joint_state,
-                                 t[contract.JOINT_STATES])  # fmt: skip
+            self.create_subscription(
+                PointCloud2, topic, lambda m, ci=ci: self._on_cloud(ci, m), t[topic]
+            )
+        self.create_subscription(
+            JointState, contract.JOINT_STATES, self._on_joint_state, t[contract.JOINT_STATES]
+        )
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(float(g("stats_period_s")), self._publish_stats, clock=steady)
         self._logged_drops = 0
@@ -148,13 +187,18 @@ class PerceptionNode(Node):
             if rgb.shape != (3,):
                 raise ValueError(f"rgba {rgba!r} is not 3 or 4 numbers")
         except (ValueError, KeyError, TypeError) as e:
-            self.drops.drop("bad_object_info", f"dropped object info on {services.OBJECT_INFO}: "
-                            f"{type(e).__name__}: {e}")  # fmt: skip
+            self.drops.drop(
+                "bad_object_info",
+                f"dropped object info on {services.OBJECT_INFO}: {type(e).__name__}: {e}",
+            )
             return
         if self.last_ns >= reset_ns:
-            self.drops.drop("late_episode_info", f"the object info of episode "
-                            f"{info.get('episode')} came after its first frame "
-                            f"({reset_ns / 1e9:.3f} s): its filters restart one frame late")
+            self.drops.drop(
+                "late_episode_info",
+                f"the object info of episode "
+                f"{info.get('episode')} came after its first frame "
+                f"({reset_ns / 1e9:.3f} s): its filters restart one frame late",
+            )
         self.info = info
         self.reset_ns = reset_ns
         self.episode_started = False
@@ -167,8 +211,10 @@ class PerceptionNode(Node):
             del self.pending[ns]
         for ns in [k for k in self.ready if k < reset_ns]:
             del self.ready[ns]
-        self._set_state("running", f"episode {info.get('episode')}: {info['object'].get('name')}"
-                        f" rgb {rgb.tolist()}")  # fmt: skip
+        self._set_state(
+            "running",
+            f"episode {info.get('episode')}: {info['object'].get('name')} rgb {rgb.tolist()}",
+        )
 
     def _on_joint_state(self, msg: JointState) -> None:
         try:
@@ -179,8 +225,9 @@ class PerceptionNode(Node):
             if not (np.isfinite(pos).all() and np.isfinite(eff).all()):
                 raise ValueError("JointState has non-finite position or effort values")
         except ValueError as e:
-            self.drops.drop("bad_joint_state", f"dropped a joint state on "
-                            f"{contract.JOINT_STATES}: {e}")  # fmt: skip
+            self.drops.drop(
+                "bad_joint_state", f"dropped a joint state on {contract.JOINT_STATES}: {e}"
+            )
             return
         ns = cv.stamp_to_ns(msg.header.stamp)
         if self.js and ns < self.js[-1][0]:  # time went back: an old or restarted source
@@ -192,8 +239,10 @@ class PerceptionNode(Node):
         topic = contract.CAMERA_POINTS[cam]
         try:
             if msg.header.frame_id != contract.WORLD_FRAME:
-                raise ValueError(f"frame_id {msg.header.frame_id!r}, expected "
-                                 f"{contract.WORLD_FRAME!r} (no TF lookup here)")  # fmt: skip
+                raise ValueError(
+                    f"frame_id {msg.header.frame_id!r}, expected "
+                    f"{contract.WORLD_FRAME!r} (no TF lookup here)"
+                )
             xyz, rgb = cv.msg_to_cloud(msg)
             if rgb is None:
                 raise ValueError("PointCloud2 has no rgb/rgba field: colour segmentation needs it")
@@ -208,9 +257,12 @@ class PerceptionNode(Node):
                 self.pub_obs.publish(self.last_msg)
             return
         if ns < self.last_ns:
-            self.drops.drop("late_cloud", f"dropped a cloud on {topic}: stamp "
-                            f"{ns / 1e9:.3f} s is older than the last processed "
-                            f"{self.last_ns / 1e9:.3f} s")  # fmt: skip
+            self.drops.drop(
+                "late_cloud",
+                f"dropped a cloud on {topic}: stamp "
+                f"{ns / 1e9:.3f} s is older than the last processed "
+                f"{self.last_ns / 1e9:.3f} s",
+            )
             return
         if self.reset_ns is not None and ns < self.reset_ns:
             return  # of an episode already replaced
@@ -222,13 +274,16 @@ class PerceptionNode(Node):
             # an older instant still missing a camera will not be completed any more
             for old in [k for k in self.pending if k < ns]:
                 del self.pending[old]
-                self.drops.drop("unpaired_cloud", f"an instant at {old / 1e9:.3f} s lacks a "
-                                "camera's cloud: skipped")  # fmt: skip
+                self.drops.drop(
+                    "unpaired_cloud",
+                    f"an instant at {old / 1e9:.3f} s lacks a camera's cloud: skipped",
+                )
             self._drain()
         while len(self.pending) > MAX_PENDING:
             old, _ = self.pending.popitem(last=False)
-            self.drops.drop("unpaired_cloud", f"an instant at {old / 1e9:.3f} s lacks a camera's "
-                            "cloud: skipped")  # fmt: skip
+            self.drops.drop(
+                "unpaired_cloud", f"an instant at {old / 1e9:.3f} s lacks a camera's cloud: skipped"
+            )
 
     # ------------------------------------------------------------------ processing
     def _joint_state_for(self, ns: int) -> tuple[tuple | None, bool]:
@@ -252,16 +307,20 @@ class PerceptionNode(Node):
                 del self.ready[ns]
                 self.counts["waiting_for_object_info"] += 1
                 if self.counts["waiting_for_object_info"] == 1:
-                    self.get_logger().info(f"waiting for the object info on "
-                                           f"{services.OBJECT_INFO}: clouds are skipped until "
-                                           "the object's colour is known")  # fmt: skip
+                    self.get_logger().info(
+                        f"waiting for the object info on "
+                        f"{services.OBJECT_INFO}: clouds are skipped until "
+                        "the object's colour is known"
+                    )
                 continue
             js, exact = self._joint_state_for(ns)
             if js is None:
                 if self.js and self.js[-1][0] > ns:  # nothing older either
                     del self.ready[ns]
-                    self.drops.drop("no_joint_state", f"dropped a cloud pair at {ns / 1e9:.3f} s:"
-                                    " no joint state at or before it")  # fmt: skip
+                    self.drops.drop(
+                        "no_joint_state",
+                        f"dropped a cloud pair at {ns / 1e9:.3f} s: no joint state at or before it",
+                    )
                     continue
                 return  # wait for the joint state of this instant
             del self.ready[ns]
@@ -270,8 +329,10 @@ class PerceptionNode(Node):
             try:
                 self._process(ns, clouds, js)
             except Exception as e:  # noqa: BLE001 - a bad frame must not stop the node
-                self.drops.drop("processing_error", f"perception failed on the frame at "
-                                f"{ns / 1e9:.3f} s: {type(e).__name__}: {e}")  # fmt: skip
+                self.drops.drop(
+                    "processing_error",
+                    f"perception failed on the frame at {ns / 1e9:.3f} s: {type(e).__name__}: {e}",
+                )
 
     def _process(self, ns: int, clouds: tuple, js: tuple) -> None:
         t0 = time.perf_counter()
@@ -297,19 +358,28 @@ class PerceptionNode(Node):
                 n = int(res.n_valid[0])
                 pts = res.points[0, :n]
                 colour = np.broadcast_to(self.perception.obj_rgb[0], pts.shape).astype(np.uint8)
-                self.pub_points.publish(cv.cloud_to_msg(pts, colour, contract.DOWNSAMPLED_FRAME,
-                                                        stamp))  # fmt: skip
+                self.pub_points.publish(
+                    cv.cloud_to_msg(pts, colour, contract.DOWNSAMPLED_FRAME, stamp)
+                )
             if self.pub_markers.get_subscription_count() > 0:
-                self.pub_markers.publish(cv.keypoint_markers(
-                    res.keypoints[0], res.nearest[0], contract.MARKER_FRAME, stamp))
+                self.pub_markers.publish(
+                    cv.keypoint_markers(
+                        res.keypoints[0], res.nearest[0], contract.MARKER_FRAME, stamp
+                    )
+                )
         self.proc_ms.append((time.perf_counter() - t0) * 1e3)
 
     # ------------------------------------------------------------------ diagnostics
     def _publish_stats(self) -> None:
         ms = np.asarray(self.proc_ms) if self.proc_ms else np.zeros(1)
-        doc = {"node": self.get_name(), "state": self._state, **self.counts,
-               "process_ms_median": float(np.median(ms)), "process_ms_max": float(ms.max()),
-               "dropped": dict(self.drops.counts)}  # fmt: skip
+        doc = {
+            "node": self.get_name(),
+            "state": self._state,
+            **self.counts,
+            "process_ms_median": float(np.median(ms)),
+            "process_ms_max": float(ms.max()),
+            "dropped": dict(self.drops.counts),
+        }
         self.pub_stats.publish(String(data=services.to_json(doc)))
         total = self.drops.total()
         if total > self._logged_drops:

@@ -21,8 +21,9 @@ DEFAULT_CUTOFF_HZ = 2.76  # alpha = 1 - exp(-2 pi 2.76 / 25) = 0.50
 class ActionFilter:
     """Batched first-order filter of (E, 7) normalised actions."""
 
-    def __init__(self, n_envs: int, cutoff_hz: float = DEFAULT_CUTOFF_HZ,
-                 rate_hz: float = DEFAULT_RATE_HZ) -> None:  # fmt: skip
+    def __init__(
+        self, n_envs: int, cutoff_hz: float = DEFAULT_CUTOFF_HZ, rate_hz: float = DEFAULT_RATE_HZ
+    ) -> None:
         self.lowpass = LowPass(cutoff_hz, rate_hz, (n_envs, ACTION_SIZE))
         self.lowpass.reset(0.0)
 

@@ -25,24 +25,36 @@ from rcl_interfaces.srv import SetParameters
 from grasp_msgs_py import contract, services
 
 
-def build_request(kind: str, values: list[float], duration: float | None = None,
-                  quat: list[float] | None = None, frame: str | None = None,
-                  within: float | None = None,
-                  latest: float | None = None) -> SetParameters.Request:  # fmt: skip
+def build_request(
+    kind: str,
+    values: list[float],
+    duration: float | None = None,
+    quat: list[float] | None = None,
+    frame: str | None = None,
+    within: float | None = None,
+    latest: float | None = None,
+) -> SetParameters.Request:
     """The request, written out parameter by parameter to show the message itself
     (grasp_msgs_py.services.make_request(dict) does the same in one line)."""
 
     def string(name: str, v: str) -> Parameter:
-        return Parameter(name=name, value=ParameterValue(type=ParameterType.PARAMETER_STRING,
-                                                         string_value=v))  # fmt: skip
+        return Parameter(
+            name=name, value=ParameterValue(type=ParameterType.PARAMETER_STRING, string_value=v)
+        )
 
     def double(name: str, v: float) -> Parameter:
-        return Parameter(name=name, value=ParameterValue(type=ParameterType.PARAMETER_DOUBLE,
-                                                         double_value=float(v)))  # fmt: skip
+        return Parameter(
+            name=name,
+            value=ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=float(v)),
+        )
 
     def doubles(name: str, v: list[float]) -> Parameter:
-        return Parameter(name=name, value=ParameterValue(
-            type=ParameterType.PARAMETER_DOUBLE_ARRAY, double_array_value=[float(x) for x in v]))
+        return Parameter(
+            name=name,
+            value=ParameterValue(
+                type=ParameterType.PARAMETER_DOUBLE_ARRAY, double_array_value=[float(x) for x in v]
+            ),
+        )
 
     params = [string("kind", kind)]
     # push and force take a 3-vector; teleport takes a position (and optionally a quaternion)
@@ -67,12 +79,24 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("z", type=float)
     ap.add_argument("--duration", type=float, default=None, help="s (force: required)")
     ap.add_argument("--quat", type=float, nargs=4, default=None, metavar=("W", "X", "Y", "Z"))
-    ap.add_argument("--frame", choices=services.FRAMES, default=None,
-                    help="the vector's frame (default world; palm: x = the approach direction)")
-    ap.add_argument("--within", type=float, default=None,
-                    help="m: arm the push; the simulator fires it once the hand is this close")
-    ap.add_argument("--latest", type=float, default=None,
-                    help="s of episode time: an armed push fires then at the latest")
+    ap.add_argument(
+        "--frame",
+        choices=services.FRAMES,
+        default=None,
+        help="the vector's frame (default world; palm: x = the approach direction)",
+    )
+    ap.add_argument(
+        "--within",
+        type=float,
+        default=None,
+        help="m: arm the push; the simulator fires it once the hand is this close",
+    )
+    ap.add_argument(
+        "--latest",
+        type=float,
+        default=None,
+        help="s of episode time: an armed push fires then at the latest",
+    )
     ap.add_argument("--timeout", type=float, default=10.0, help="s to wait for the service")
     args, ros_args = ap.parse_known_args(argv)
 
@@ -82,18 +106,29 @@ def main(argv: list[str] | None = None) -> int:
         # 1. a client of the service, and wait until the simulator offers it
         client = node.create_client(SetParameters, contract.SRV_DISTURB)
         if not client.wait_for_service(timeout_sec=args.timeout):
-            print(f"{contract.SRV_DISTURB} is not available (is sim_node running, on the same "
-                  "ROS_DOMAIN_ID?)", file=sys.stderr)  # fmt: skip
+            print(
+                f"{contract.SRV_DISTURB} is not available (is sim_node running, on the same "
+                "ROS_DOMAIN_ID?)",
+                file=sys.stderr,
+            )
             return 2
         # 2. the request: named, typed arguments
-        request = build_request(args.kind, [args.x, args.y, args.z], args.duration, args.quat,
-                                args.frame, args.within, args.latest)
+        request = build_request(
+            args.kind,
+            [args.x, args.y, args.z],
+            args.duration,
+            args.quat,
+            args.frame,
+            args.within,
+            args.latest,
+        )
         # 3. call it and wait for the answer (spinning this node meanwhile)
         future = client.call_async(request)
         rclpy.spin_until_future_complete(node, future, timeout_sec=args.timeout)
         if not future.done():
-            print(f"{contract.SRV_DISTURB} did not answer within {args.timeout:g} s",
-                  file=sys.stderr)  # fmt: skip
+            print(
+                f"{contract.SRV_DISTURB} did not answer within {args.timeout:g} s", file=sys.stderr
+            )
             return 2
         # 4. one result: successful + reason (the JSON result, or why it was refused)
         ok, result = services.read_response(future.result())

@@ -74,9 +74,10 @@ class LearnedPolicy:
             raise PolicyLoadError(f"{path}: corrupt weights file ({e})") from e
         arch = self.card.get("actor", {})
         hidden = list(arch.get("hidden", [256, 256]))
-        self.actor = build_actor(obs_layout.SIZE, hidden, actions.ACTION_SIZE,
-                                 arch.get("activation", "tanh"))  # fmt: skip
-        state = {k[len("actor."):]: v for k, v in tensors.items() if k.startswith("actor.")}
+        self.actor = build_actor(
+            obs_layout.SIZE, hidden, actions.ACTION_SIZE, arch.get("activation", "tanh")
+        )
+        state = {k[len("actor.") :]: v for k, v in tensors.items() if k.startswith("actor.")}
         try:
             self.actor.load_state_dict(state, strict=True)
         except RuntimeError as e:

@@ -47,8 +47,9 @@ from grasp_policy_node.action_filter import DEFAULT_CUTOFF_HZ, ActionFilter
 POLICIES = ("learned", "scripted")
 
 
-def _descriptor(description: str, lo: float | None = None, hi: float | None = None,
-                read_only: bool = True) -> ParameterDescriptor:  # fmt: skip
+def _descriptor(
+    description: str, lo: float | None = None, hi: float | None = None, read_only: bool = True
+) -> ParameterDescriptor:
     d = ParameterDescriptor(description=description, read_only=read_only)
     if lo is not None:
         d.floating_point_range = [FloatingPointRange(from_value=lo, to_value=hi, step=0.0)]
@@ -59,8 +60,9 @@ class PolicyStartError(RuntimeError):
     """The node cannot start (bad parameters or an unloadable model): main exits 1."""
 
 
-def make_policy(kind: str, model_dir: str, fallback_scripted: bool, logger,
-                scripted: dict | None = None) -> tuple[object, str]:  # fmt: skip
+def make_policy(
+    kind: str, model_dir: str, fallback_scripted: bool, logger, scripted: dict | None = None
+) -> tuple[object, str]:
     """(policy callable obs (E, SIZE) -> actions (E, 7), description); `scripted`: overrides
     of the baseline's BaselineParams."""
     if kind not in POLICIES:
@@ -72,8 +74,10 @@ def make_policy(kind: str, model_dir: str, fallback_scripted: bool, logger,
             pol = load_policy(model_dir)
             card = getattr(pol, "card", {})
             for diff in action_mismatches(card):
-                logger.warning(f"{model_dir}: the policy was trained with another action mapping "
-                               f"than the simulator node applies ({diff})")  # fmt: skip
+                logger.warning(
+                    f"{model_dir}: the policy was trained with another action mapping "
+                    f"than the simulator node applies ({diff})"
+                )
             desc = f"learned policy from {Path(model_dir).resolve()}"
             if card.get("total_steps") is not None:
                 desc += f" ({card['total_steps']} steps)"
@@ -88,14 +92,17 @@ def make_policy(kind: str, model_dir: str, fallback_scripted: bool, logger,
                     f"cannot load the learned policy: {e} (train one with grasp_train, run with "
                     "policy:=scripted, or set fallback_scripted:=true)"
                 ) from e
-            logger.warning(f"cannot load the learned policy: {e}; falling back to the scripted "
-                           "baseline (fallback_scripted is true)")  # fmt: skip
+            logger.warning(
+                f"cannot load the learned policy: {e}; falling back to the scripted "
+                "baseline (fallback_scripted is true)"
+            )
     from grasp_policy_node.scripted import ScriptedPolicy
     from grasp_sim_node.baseline import BaselineParams
 
     params = BaselineParams(**(scripted or {}))
-    return ScriptedPolicy(1, params), (f"scripted baseline (threshold {params.threshold:g} m, "
-                                       f"torque {params.torque:g} N m)")
+    return ScriptedPolicy(1, params), (
+        f"scripted baseline (threshold {params.threshold:g} m, torque {params.torque:g} N m)"
+    )
 
 
 class PolicyNode(Node):
@@ -103,39 +110,86 @@ class PolicyNode(Node):
         super().__init__("policy_node", **kwargs)
         p = self.declare_parameter
         p("policy", "learned", _descriptor("learned (model_dir) or scripted (the baseline)"))
-        p("model_dir", "models/ppo_grasp", _descriptor(
-            "directory of policy.safetensors + policy.json (relative to the working directory)"))
-        p("fallback_scripted", False, _descriptor(
-            "use the scripted baseline when the learned model is missing or fails to load"))
-        p("obs_timeout_s", 0.5, _descriptor(
-            "hold still when no observation came for this long (ROS time s)", 0.001, 3600.0,
-            read_only=False))
-        p("hold_rate_hz", contract.POLICY_RATE_HZ, _descriptor(
-            "rate of the hold commands while observations are stale", 0.1, 1000.0))
-        p("action_cutoff_hz", DEFAULT_CUTOFF_HZ, _descriptor(
-            "low-pass cut-off of the actions (as in training)", 0.01, 1000.0))
-        p("action_rate_hz", contract.POLICY_RATE_HZ, _descriptor(
-            "rate the action filter is discretised for (= the observation rate)", 0.1, 1000.0))
+        p(
+            "model_dir",
+            "models/ppo_grasp",
+            _descriptor(
+                "directory of policy.safetensors + policy.json (relative to the working directory)"
+            ),
+        )
+        p(
+            "fallback_scripted",
+            False,
+            _descriptor(
+                "use the scripted baseline when the learned model is missing or fails to load"
+            ),
+        )
+        p(
+            "obs_timeout_s",
+            0.5,
+            _descriptor(
+                "hold still when no observation came for this long (ROS time s)",
+                0.001,
+                3600.0,
+                read_only=False,
+            ),
+        )
+        p(
+            "hold_rate_hz",
+            contract.POLICY_RATE_HZ,
+            _descriptor("rate of the hold commands while observations are stale", 0.1, 1000.0),
+        )
+        p(
+            "action_cutoff_hz",
+            DEFAULT_CUTOFF_HZ,
+            _descriptor("low-pass cut-off of the actions (as in training)", 0.01, 1000.0),
+        )
+        p(
+            "action_rate_hz",
+            contract.POLICY_RATE_HZ,
+            _descriptor(
+                "rate the action filter is discretised for (= the observation rate)", 0.1, 1000.0
+            ),
+        )
         from grasp_sim_node.baseline import BaselineParams
 
         base = BaselineParams()
-        p("scripted_threshold", base.threshold, _descriptor(
-            "scripted: hand-object distance that starts the closing (m)", 0.0, 1.0))
-        p("scripted_torque", base.torque, _descriptor(
-            "scripted: torque of each flexion motor while closing (N m)", 0.0, 10.0))
+        p(
+            "scripted_threshold",
+            base.threshold,
+            _descriptor("scripted: hand-object distance that starts the closing (m)", 0.0, 1.0),
+        )
+        p(
+            "scripted_torque",
+            base.torque,
+            _descriptor("scripted: torque of each flexion motor while closing (N m)", 0.0, 10.0),
+        )
         p("stats_period_s", 2.0, _descriptor("period of ~/stats (wall s)", 0.1, 3600.0))
-        p("log_throttle_s", 2.0, _descriptor(
-            "the same kind of bad input is logged at most once per this (wall s)", 0.0, 3600.0))
+        p(
+            "log_throttle_s",
+            2.0,
+            _descriptor(
+                "the same kind of bad input is logged at most once per this (wall s)", 0.0, 3600.0
+            ),
+        )
         g = lambda n: self.get_parameter(n).value  # noqa: E731
         self.policy, self.description = make_policy(
-            str(g("policy")), str(g("model_dir")), bool(g("fallback_scripted")), self.get_logger(),
+            str(g("policy")),
+            str(g("model_dir")),
+            bool(g("fallback_scripted")),
+            self.get_logger(),
             {"threshold": float(g("scripted_threshold")), "torque": float(g("scripted_torque"))},
         )
         self.filter = ActionFilter(1, float(g("action_cutoff_hz")), float(g("action_rate_hz")))
         self.obs_timeout_ns = int(float(g("obs_timeout_s")) * 1e9)
         self.drops = services.DropLog(self.get_logger().error, float(g("log_throttle_s")))
-        self.counts = {"observations": 0, "commands": 0, "repeated": 0, "hold_commands": 0,
-                       "episodes": 0}  # fmt: skip
+        self.counts = {
+            "observations": 0,
+            "commands": 0,
+            "repeated": 0,
+            "hold_commands": 0,
+            "episodes": 0,
+        }
         self.infer_ms: deque[float] = deque(maxlen=200)
         self.reset_ns: int | None = None
         self.filter_start = np.zeros(actions.ACTION_SIZE)
@@ -151,12 +205,15 @@ class PolicyNode(Node):
         self.pub_cmd = self.create_publisher(JointState, contract.COMMAND, t[contract.COMMAND])
         self.pub_stats = self.create_publisher(String, services.STATS, qos.STATE_QOS)
         # info and layout first: the executor takes ready subscriptions in creation order
-        self.create_subscription(String, services.OBJECT_INFO, self._on_object_info,
-                                 qos.LATCHED_QOS)  # fmt: skip
-        self.create_subscription(String, contract.OBSERVATION_LAYOUT, self._on_layout,
-                                 t[contract.OBSERVATION_LAYOUT])  # fmt: skip
-        self.create_subscription(JointState, contract.OBSERVATION, self._on_observation,
-                                 t[contract.OBSERVATION])  # fmt: skip
+        self.create_subscription(
+            String, services.OBJECT_INFO, self._on_object_info, qos.LATCHED_QOS
+        )
+        self.create_subscription(
+            String, contract.OBSERVATION_LAYOUT, self._on_layout, t[contract.OBSERVATION_LAYOUT]
+        )
+        self.create_subscription(
+            JointState, contract.OBSERVATION, self._on_observation, t[contract.OBSERVATION]
+        )
         self._last_tick = None
         # a clock step of over 10 hold periods (and at least 1 s) is a jump, not a stall
         self.jump_ns = int(max(10.0 / float(g("hold_rate_hz")), 1.0) * 1e9)
@@ -187,8 +244,10 @@ class PolicyNode(Node):
         ok = doc["version"] == obs_layout.VERSION and doc["size"] == obs_layout.SIZE
         if ok != self.layout_ok:
             if ok:
-                self.get_logger().info(f"observation layout {doc['version']} ({doc['size']} "
-                                       "values) matches the policy's")  # fmt: skip
+                self.get_logger().info(
+                    f"observation layout {doc['version']} ({doc['size']} "
+                    "values) matches the policy's"
+                )
             else:
                 self.get_logger().error(
                     f"observation layout {doc['version']!r} ({doc['size']} values) does not "
@@ -205,8 +264,10 @@ class PolicyNode(Node):
             if start.shape != (actions.ACTION_SIZE,) or not np.isfinite(start).all():
                 raise ValueError(f"filter_start {info.get('filter_start')!r}")
         except (ValueError, KeyError, TypeError) as e:
-            self.drops.drop("bad_object_info", f"dropped object info on {services.OBJECT_INFO}: "
-                            f"{type(e).__name__}: {e}")  # fmt: skip
+            self.drops.drop(
+                "bad_object_info",
+                f"dropped object info on {services.OBJECT_INFO}: {type(e).__name__}: {e}",
+            )
             return
         self.reset_ns = reset_ns
         self.filter_start = np.clip(start, -1.0, 1.0)
@@ -224,14 +285,18 @@ class PolicyNode(Node):
 
     def _on_observation(self, msg: JointState) -> None:
         if self.layout_ok is False:
-            self.drops.drop("layout_mismatch", "dropped an observation: the published layout "
-                            f"does not match {obs_layout.VERSION!r}")  # fmt: skip
+            self.drops.drop(
+                "layout_mismatch",
+                "dropped an observation: the published layout "
+                f"does not match {obs_layout.VERSION!r}",
+            )
             return
         try:
             obs, stamp, _ = cv.msg_to_obs(msg, obs_layout.SIZE, obs_layout.VERSION)
         except ValueError as e:
-            self.drops.drop("bad_observation", f"dropped an observation on "
-                            f"{contract.OBSERVATION}: {e}")  # fmt: skip
+            self.drops.drop(
+                "bad_observation", f"dropped an observation on {contract.OBSERVATION}: {e}"
+            )
             return
         ns = cv.stamp_to_ns(stamp)
         self.last_obs_time = self.get_clock().now()
@@ -240,8 +305,11 @@ class PolicyNode(Node):
             self.pub_cmd.publish(self.last_msg)
             return
         if ns < self.last_ns:
-            self.drops.drop("late_observation", f"dropped an observation at {ns / 1e9:.3f} s: "
-                            f"older than the last one ({self.last_ns / 1e9:.3f} s)")  # fmt: skip
+            self.drops.drop(
+                "late_observation",
+                f"dropped an observation at {ns / 1e9:.3f} s: "
+                f"older than the last one ({self.last_ns / 1e9:.3f} s)",
+            )
             return
         if not self.episode_started and self.reset_ns is not None and ns >= self.reset_ns:
             self._start_episode()
@@ -279,15 +347,22 @@ class PolicyNode(Node):
         hold[:3] = 0.0  # vx, vy, wyaw: the wrist stops; the fingers keep their targets
         self.pub_cmd.publish(cv.command_to_msg(hold, now))
         self.counts["hold_commands"] += 1
-        self._set_state("holding", f"no observation for {age / 1e9:.2f} s: wrist stopped, "
-                        "fingers held")  # fmt: skip
+        self._set_state(
+            "holding", f"no observation for {age / 1e9:.2f} s: wrist stopped, fingers held"
+        )
 
     # ------------------------------------------------------------------ diagnostics
     def _publish_stats(self) -> None:
         ms = np.asarray(self.infer_ms) if self.infer_ms else np.zeros(1)
-        doc = {"node": self.get_name(), "state": self._state, "policy": self.description,
-               **self.counts, "infer_ms_median": float(np.median(ms)),
-               "infer_ms_max": float(ms.max()), "dropped": dict(self.drops.counts)}  # fmt: skip
+        doc = {
+            "node": self.get_name(),
+            "state": self._state,
+            "policy": self.description,
+            **self.counts,
+            "infer_ms_median": float(np.median(ms)),
+            "infer_ms_max": float(ms.max()),
+            "dropped": dict(self.drops.counts),
+        }
         self.pub_stats.publish(String(data=services.to_json(doc)))
         total = self.drops.total()
         if total > self._logged_drops:

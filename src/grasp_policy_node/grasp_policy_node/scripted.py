@@ -16,8 +16,12 @@ S = obs_layout.SLICES
 
 
 class ScriptedPolicy:
-    def __init__(self, n_envs: int = 1, params: BaselineParams | None = None,
-                 scale: actions.ActionScale | None = None):  # fmt: skip
+    def __init__(
+        self,
+        n_envs: int = 1,
+        params: BaselineParams | None = None,
+        scale: actions.ActionScale | None = None,
+    ):
         self.ctl = BaselineController(n_envs, params)
         self.scale = scale or actions.ActionScale()
 

@@ -52,8 +52,10 @@ class BaselineController:
         cmd_v = np.where((seen & ~self.closing)[:, None], np.c_[v, w], 0.0)
         targets = np.zeros((e, 4))
         i = hand.FINGER_JOINTS.index
-        tendon = np.stack([finger_q[:, i(f"{f}_prox")] + finger_q[:, i(f"{f}_dist")]
-                           for f in hand.FINGERS], axis=1)  # fmt: skip
+        tendon = np.stack(
+            [finger_q[:, i(f"{f}_prox")] + finger_q[:, i(f"{f}_dist")] for f in hand.FINGERS],
+            axis=1,
+        )
         close = (tendon + p.torque / scene.FINGER_KP) / (1.0 + hand.COUPLING)
         targets[:, 1:] = np.where(self.closing[:, None], close, 0.0)
         return cmd_v, targets

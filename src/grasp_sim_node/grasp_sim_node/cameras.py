@@ -168,5 +168,7 @@ _CORNER_SIGNS = np.array([[i, j, k] for i in (0, 1) for j in (0, 1) for k in (0,
 # the box's 12 edges (corners differing in one coordinate): a convex box projects to a convex
 # polygon whose boundary is made of projected edges, so their extreme crossings of a pixel row
 # bound the chord as those of all 28 corner-to-corner segments do
-_PAIR_A, _PAIR_B = (np.array(v) for v in zip(*[(a, a | bit) for bit in (1, 2, 4)
-                                                for a in range(8) if not a & bit], strict=True))
+_PAIR_A, _PAIR_B = (
+    np.array(v)
+    for v in zip(*[(a, a | bit) for bit in (1, 2, 4) for a in range(8) if not a & bit], strict=True)
+)

@@ -78,9 +78,12 @@ def close_fingers(rng: np.random.Generator, spec: ObjectSpec) -> KeyStart:
     side = rng.choice([-1.0, 1.0]) * rng.uniform(0.02, 0.05)
     center_palm = np.array([finger_front(q) + gap + r, side])
     return KeyStart(
-        "close_fingers", wrist, q, _palm_to_world(wrist, center_palm),
+        "close_fingers",
+        wrist,
+        q,
+        _palm_to_world(wrist, center_palm),
         float(rng.uniform(0, 2 * np.pi)),
-    )  # fmt: skip
+    )
 
 
 def _half_extents(spec: ObjectSpec, yaw: float) -> tuple[float, float]:
@@ -108,9 +111,14 @@ def shallow_grasp(rng: np.random.Generator, spec: ObjectSpec) -> KeyStart:
     center_palm = np.array([x, rng.uniform(-0.005, 0.005)])
     targets = np.array([0.0, SHALLOW_TARGET, SHALLOW_TARGET, SHALLOW_TARGET])
     return KeyStart(
-        "shallow_grasp", wrist, q, _palm_to_world(wrist, center_palm),
-        yaw_palm + float(wrist[3]), SHALLOW_CLOSE_STEPS, targets,
-    )  # fmt: skip
+        "shallow_grasp",
+        wrist,
+        q,
+        _palm_to_world(wrist, center_palm),
+        yaw_palm + float(wrist[3]),
+        SHALLOW_CLOSE_STEPS,
+        targets,
+    )
 
 
 KEY_STARTS = {"close_fingers": close_fingers, "shallow_grasp": shallow_grasp}
@@ -125,8 +133,9 @@ def hold_targets(ks: KeyStart) -> np.ndarray:
     if ks.close_steps:
         return np.asarray(ks.close_targets, float).copy()
     i = hand.FINGER_JOINTS.index
-    return np.array([ks.finger_q[i("f1_spread")], *(ks.finger_q[i(f"{f}_prox")]
-                                                     for f in hand.FINGERS)])  # fmt: skip
+    return np.array(
+        [ks.finger_q[i("f1_spread")], *(ks.finger_q[i(f"{f}_prox")] for f in hand.FINGERS)]
+    )
 
 
 def reset_to(sim: GraspSim, env: int, obj: int, ks: KeyStart) -> None:
@@ -134,8 +143,14 @@ def reset_to(sim: GraspSim, env: int, obj: int, ks: KeyStart) -> None:
 
     Only environment `env` is stepped; the others keep their state and commands.
     """
-    sim.reset([env], [obj], ks.obj_xy[None], obj_yaw=[ks.obj_yaw], finger_q=ks.finger_q[None],
-              wrist=ks.wrist[None])  # fmt: skip
+    sim.reset(
+        [env],
+        [obj],
+        ks.obj_xy[None],
+        obj_yaw=[ks.obj_yaw],
+        finger_q=ks.finger_q[None],
+        wrist=ks.wrist[None],
+    )
     if not ks.close_steps:
         return
     keep = sim.ctrl.copy()
@@ -147,4 +162,3 @@ def reset_to(sim: GraspSim, env: int, obj: int, ks: KeyStart) -> None:
         others = np.arange(sim.n_envs) != env
         sim.ctrl[others] = keep[others]
         sim.step(env_ids=[env])
-

@@ -38,9 +38,12 @@ class LiftResult:
 
     def as_dict(self) -> dict:
         return {
-            "success": self.success, "reason": self.reason, "time_held": self.time_held,
-            "clearance": self.clearance, "shake": self.shake,
-        }  # fmt: skip
+            "success": self.success,
+            "reason": self.reason,
+            "time_held": self.time_held,
+            "clearance": self.clearance,
+            "shake": self.shake,
+        }
 
 
 def random_unit(rng: np.random.Generator, n: int) -> np.ndarray:
@@ -99,6 +102,6 @@ def lift_test(
         results.append(
             LiftResult(
                 reason == "ok", reason, float(t_lost[e]), clearance, shake, forces[e], list(times)
-            )  # fmt: skip
+            )
         )
     return results

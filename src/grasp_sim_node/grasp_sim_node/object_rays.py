@@ -15,9 +15,22 @@ import numpy as np
 import open3d as o3d
 
 _BOX_FACES = np.array(
-    [[0, 2, 1], [1, 2, 3], [4, 5, 6], [5, 7, 6], [0, 1, 4], [1, 5, 4],
-     [2, 6, 3], [3, 6, 7], [0, 4, 2], [2, 4, 6], [1, 3, 5], [3, 7, 5]], dtype=np.uint32,
-)  # fmt: skip
+    [
+        [0, 2, 1],
+        [1, 2, 3],
+        [4, 5, 6],
+        [5, 7, 6],
+        [0, 1, 4],
+        [1, 5, 4],
+        [2, 6, 3],
+        [3, 6, 7],
+        [0, 4, 2],
+        [2, 4, 6],
+        [1, 3, 5],
+        [3, 7, 5],
+    ],
+    dtype=np.uint32,
+)
 
 
 def geom_triangles(model: mujoco.MjModel, geom: int) -> tuple[np.ndarray, np.ndarray]:
@@ -50,9 +63,7 @@ class ObjectRays:
         for model, g in visuals:
             verts, faces = geom_triangles(model, g)
             scene = o3d.t.geometry.RaycastingScene()
-            scene.add_triangles(
-                o3d.core.Tensor(verts.astype(np.float32)), o3d.core.Tensor(faces)
-            )
+            scene.add_triangles(o3d.core.Tensor(verts.astype(np.float32)), o3d.core.Tensor(faces))
             self.scenes.append(scene)
 
     def cast(self, obj: np.ndarray, origin: np.ndarray, dirs: np.ndarray) -> np.ndarray:

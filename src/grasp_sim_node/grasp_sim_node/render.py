@@ -57,8 +57,9 @@ def _probe(backend: str) -> str | None:
     env = {**os.environ, "MUJOCO_GL": backend}
     env.pop("PYOPENGL_PLATFORM", None)
     try:
-        r = subprocess.run([sys.executable, "-c", _PROBE], env=env, capture_output=True,
-                           text=True, timeout=60)  # fmt: skip
+        r = subprocess.run(
+            [sys.executable, "-c", _PROBE], env=env, capture_output=True, text=True, timeout=60
+        )
     except subprocess.TimeoutExpired:
         return "timed out creating a context"
     if r.returncode == 0:
@@ -201,8 +202,7 @@ def cloud_figure(xyz: np.ndarray, rgb: np.ndarray, width: int, height: int, path
     fig = plt.figure(figsize=(width / dpi, height / dpi), dpi=dpi)
     ax = fig.add_axes((0.12, 0.1, 0.85, 0.85))
     order = np.argsort(xyz[:, 2])
-    ax.scatter(xyz[order, 0], xyz[order, 1], c=rgb[order] / 255.0, s=2.0, marker=".",
-               linewidths=0)  # fmt: skip
+    ax.scatter(xyz[order, 0], xyz[order, 1], c=rgb[order] / 255.0, s=2.0, marker=".", linewidths=0)
     ax.set_aspect("equal", adjustable="box")
     ax.set_xlim(-0.15, 0.65)
     ax.set_ylim(-0.4, 0.4)
@@ -335,20 +335,31 @@ def _positive(name: str):
 
 def parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(
-        prog="render_scene", description=__doc__.split("\n")[0],
+        prog="render_scene",
+        description=__doc__.split("\n")[0],
         formatter_class=argparse.ArgumentDefaultsHelpFormatter,
-    )  # fmt: skip
-    ap.add_argument("--camera", action="append", choices=CAMERA_NAMES,
-                    help="colour image from this depth camera's pose (repeatable)")  # fmt: skip
+    )
+    ap.add_argument(
+        "--camera",
+        action="append",
+        choices=CAMERA_NAMES,
+        help="colour image from this depth camera's pose (repeatable)",
+    )
     ap.add_argument("--view", action="store_true", help="a free view (see --azimuth ...)")
-    ap.add_argument("--depth", action="store_true",
-                    help="ray-cast depth image of each --camera (all if none)")  # fmt: skip
+    ap.add_argument(
+        "--depth", action="store_true", help="ray-cast depth image of each --camera (all if none)"
+    )
     ap.add_argument("--cloud", action="store_true", help="top view of the ray-cast cloud")
     ap.add_argument("--azimuth", type=float, default=135.0, help="free view, degrees")
     ap.add_argument("--elevation", type=float, default=-35.0, help="free view, degrees")
     ap.add_argument("--distance", type=float, default=0.8, help="free view, metres")
-    ap.add_argument("--lookat", type=float, nargs=3, metavar=("X", "Y", "Z"),
-                    help="free view target (default: between palm and object)")  # fmt: skip
+    ap.add_argument(
+        "--lookat",
+        type=float,
+        nargs=3,
+        metavar=("X", "Y", "Z"),
+        help="free view target (default: between palm and object)",
+    )
     ap.add_argument("--fovy", type=float, default=45.0, help="free view field of view, degrees")
     ap.add_argument("--object", default="cube", help="object name or mesh path")
     ap.add_argument("--seed", type=int, default=0, help="placement and key-state seed")

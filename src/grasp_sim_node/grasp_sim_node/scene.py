@@ -70,8 +70,17 @@ def hand_geoms() -> list[HandGeom]:
 
 
 HAND_GEOMS = hand_geoms()
-HAND_LINK_BODIES = ("palm", "f1_knuckle", "f2_knuckle", "f1_prox", "f1_dist", "f2_prox",
-                    "f2_dist", "f3_prox", "f3_dist")  # fmt: skip
+HAND_LINK_BODIES = (
+    "palm",
+    "f1_knuckle",
+    "f2_knuckle",
+    "f1_prox",
+    "f1_dist",
+    "f2_prox",
+    "f2_dist",
+    "f3_prox",
+    "f3_dist",
+)
 
 
 def _link_xml(link: hand.Link, mass: float, children: str) -> str:
@@ -190,11 +199,15 @@ def _actuators_xml() -> str:
 
 
 def _tendons_xml() -> str:
-    return "<tendon>" + "".join(
-        f'<fixed name="{f}_flex"><joint joint="{f}_prox" coef="1"/>'
-        f'<joint joint="{f}_dist" coef="1"/></fixed>'
-        for f in hand.FINGERS
-    ) + "</tendon>"  # fmt: skip
+    return (
+        "<tendon>"
+        + "".join(
+            f'<fixed name="{f}_flex"><joint joint="{f}_prox" coef="1"/>'
+            f'<joint joint="{f}_dist" coef="1"/></fixed>'
+            for f in hand.FINGERS
+        )
+        + "</tendon>"
+    )
 
 
 OBJECT_BODY = "object"  # the free body of every model's one object
@@ -202,11 +215,15 @@ OBJECT_BODY = "object"  # the free body of every model's one object
 
 def _sensors_xml() -> str:
     """Contact counters: every hand geom against the object, self-collisions, hand-ground."""
-    s = [f'<contact name="c_{g.name}" geom1="{g.name}" body2="{OBJECT_BODY}" data="found"/>'
-         for g in HAND_GEOMS]  # fmt: skip
+    s = [
+        f'<contact name="c_{g.name}" geom1="{g.name}" body2="{OBJECT_BODY}" data="found"/>'
+        for g in HAND_GEOMS
+    ]
     pairs = [
-        ("f1_knuckle", "f2_knuckle"), ("f1_knuckle", "f3_prox"), ("f2_knuckle", "f3_prox"),
-    ]  # fmt: skip
+        ("f1_knuckle", "f2_knuckle"),
+        ("f1_knuckle", "f3_prox"),
+        ("f2_knuckle", "f3_prox"),
+    ]
     for a, b in pairs:
         s.append(f'<contact name="self_{a}_{b}" subtree1="{a}" subtree2="{b}" data="found"/>')
     for a in ("f1_prox", "f2_prox", "f3_dist"):  # links not excluded from the palm as parents
@@ -233,13 +250,16 @@ def _pad_xml(n_geoms: int, mesh_faces: tuple[int, ...], at: np.ndarray) -> tuple
     for k, n in enumerate(mesh_faces):  # a flat strip of n triangles
         v = [(i // 2 * 1e-3, (i % 2) * 1e-3, 0.0) for i in range(n + 2)]
         f = [(i, i + 1, i + 2) for i in range(n)]
-        assets += (f'<mesh name="pad_mesh{k}" inertia="shell" vertex="{_fmt(v)}" '
-                   f'face="{" ".join(str(x) for t in f for x in t)}"/>')  # fmt: skip
+        assets += (
+            f'<mesh name="pad_mesh{k}" inertia="shell" vertex="{_fmt(v)}" '
+            f'face="{" ".join(str(x) for t in f for x in t)}"/>'
+        )
     return assets, geoms
 
 
-def scene_xml(spec: ObjectSpec, prefix: str = "o0", pad_geoms: int = 0,
-              pad_meshes: tuple[int, ...] = ()) -> str:  # fmt: skip
+def scene_xml(
+    spec: ObjectSpec, prefix: str = "o0", pad_geoms: int = 0, pad_meshes: tuple[int, ...] = ()
+) -> str:
     """The hand, the ground and one object (body OBJECT_BODY, geoms named prefix_*); the pads
     (`_pad_xml`) give models of different objects one MjData layout."""
     from grasp_sim_node import objects as objmod
@@ -247,8 +267,9 @@ def scene_xml(spec: ObjectSpec, prefix: str = "o0", pad_geoms: int = 0,
     assets, geoms = objmod.mjcf_assets(spec, prefix=prefix)
     pad_assets, pads = _pad_xml(pad_geoms, pad_meshes, np.asarray(spec.com))
     inertia = np.asarray(spec.inertia)
-    full = _fmt([inertia[0, 0], inertia[1, 1], inertia[2, 2],
-                 inertia[0, 1], inertia[0, 2], inertia[1, 2]])  # fmt: skip
+    full = _fmt(
+        [inertia[0, 0], inertia[1, 1], inertia[2, 2], inertia[0, 1], inertia[0, 2], inertia[1, 2]]
+    )
     body = (
         f'<body name="{OBJECT_BODY}" pos="0.3 0 0">'
         f'<freejoint name="{OBJECT_BODY}_free"/>'
@@ -298,17 +319,23 @@ def build_models(objects: list[ObjectSpec]) -> list[mujoco.MjModel]:
     pairs = list(zip(objects, names, strict=True))
     n_geoms = [objmod.mjcf_assets(s, prefix=n)[1].count("<geom ") for s, n in pairs]
     pads = [max(n_geoms) - k for k in n_geoms]
-    first = [mujoco.MjModel.from_xml_string(scene_xml(s, n, k))
-             for (s, n), k in zip(pairs, pads, strict=True)]  # fmt: skip
+    first = [
+        mujoco.MjModel.from_xml_string(scene_xml(s, n, k))
+        for (s, n), k in zip(pairs, pads, strict=True)
+    ]
     if len(first) == 1:
         return first
     target = max(m.nbvh for m in first) + 6  # every deficit >= 6: one or two pad meshes
-    out = [mujoco.MjModel.from_xml_string(scene_xml(s, n, k, _mesh_pads(target - m.nbvh)))
-           for (s, n), k, m in zip(pairs, pads, first, strict=True)]  # fmt: skip
+    out = [
+        mujoco.MjModel.from_xml_string(scene_xml(s, n, k, _mesh_pads(target - m.nbvh)))
+        for (s, n), k, m in zip(pairs, pads, first, strict=True)
+    ]
     for s, m in zip(objects, out, strict=True):
         if m.nbvh != target or m.ngeom != first[0].ngeom:
-            raise RuntimeError(f"{s.name}: padding gave {m.ngeom} geoms / {m.nbvh} bounding "
-                               f"volumes, not {first[0].ngeom} / {target}")  # fmt: skip
+            raise RuntimeError(
+                f"{s.name}: padding gave {m.ngeom} geoms / {m.nbvh} bounding "
+                f"volumes, not {first[0].ngeom} / {target}"
+            )
     return out
 
 

@@ -116,8 +116,9 @@ class GraspSim:
 
         names = [m.sensor(i).name for i in range(m.nsensor)]
         ng = len(scene.HAND_GEOMS)
-        self.sens_obj = np.tile([names.index(f"c_{g.name}") for g in scene.HAND_GEOMS],
-                                (n_obj, 1))  # (n_obj, n_hand_geoms): one object body  # fmt: skip
+        self.sens_obj = np.tile(
+            [names.index(f"c_{g.name}") for g in scene.HAND_GEOMS], (n_obj, 1)
+        )  # (n_obj, n_hand_geoms): one object body
         self.sens_self = np.array([i for i, n in enumerate(names) if n.startswith("self_")])
         self.sens_ground = names.index("ground_hand")
         self.geom_inner = np.array([g.inner for g in scene.HAND_GEOMS])
@@ -127,16 +128,20 @@ class GraspSim:
         self.geom_link = np.array([links.index(g.link) for g in scene.HAND_GEOMS])
         assert self.sens_obj.shape == (len(objects), ng)
         # each object's visual geom (group 1) in its model: what the cameras see, cast by Embree
-        self.obj_vis_geom = np.array([mm.geom(f"{scene.object_prefix(i)}_vis").id
-                                      for i, mm in enumerate(self.models)])  # fmt: skip
-        self.object_rays = ObjectRays(list(zip(self.models, self.obj_vis_geom, strict=True)),
-                                      nthreads=self.cfg.nthread)  # fmt: skip
+        self.obj_vis_geom = np.array(
+            [mm.geom(f"{scene.object_prefix(i)}_vis").id for i, mm in enumerate(self.models)]
+        )
+        self.object_rays = ObjectRays(
+            list(zip(self.models, self.obj_vis_geom, strict=True)), nthreads=self.cfg.nthread
+        )
         # hand and ground colours (the same geoms in every model); an object's hits get obj_rgb
         self.geom_rgb = np.clip(np.round(m.geom_rgba[:, :3] * 255), 0, 255).astype(np.uint8)
         self.obj_rgb = np.array([np.round(np.asarray(o.rgba[:3]) * 255) for o in objects], np.uint8)
         self._rgb_table = np.concatenate([self.geom_rgb, self.obj_rgb])  # geoms', then objects'
-        self.obj_bound = (np.array([o.bound_lo for o in objects]),
-                          np.array([o.bound_hi for o in objects]))  # fmt: skip
+        self.obj_bound = (
+            np.array([o.bound_lo for o in objects]),
+            np.array([o.bound_hi for o in objects]),
+        )
 
         b = self.batch
         self.qpos = b.bind("qpos")
@@ -151,9 +156,12 @@ class GraspSim:
         self.use_models()
         self.vz = np.zeros(n_envs)
         self.dist = Disturbances(
-            np.zeros((n_envs, 3)), np.zeros(n_envs, np.int64), np.zeros((n_envs, 3)),
-            np.zeros((n_envs, 2)), np.zeros(n_envs, bool),
-        )  # fmt: skip
+            np.zeros((n_envs, 3)),
+            np.zeros(n_envs, np.int64),
+            np.zeros((n_envs, 3)),
+            np.zeros((n_envs, 2)),
+            np.zeros(n_envs, bool),
+        )
         self.reset(
             np.arange(n_envs),
             obj_index=np.zeros(n_envs, int),
@@ -251,8 +259,14 @@ class GraspSim:
         ctrl = np.empty((self.n_envs, self.model.nu))
         vmax, wmax = hand.WRIST_VMAX, hand.WRIST_WMAX
         ctrl[:, self.act_wrist] = np.stack(
-            [np.clip(vx, -vmax, vmax), np.clip(vy, -vmax, vmax), self.vz,
-             np.clip(v_palm[:, 2], -wmax, wmax)], axis=1)  # fmt: skip
+            [
+                np.clip(vx, -vmax, vmax),
+                np.clip(vy, -vmax, vmax),
+                self.vz,
+                np.clip(v_palm[:, 2], -wmax, wmax),
+            ],
+            axis=1,
+        )
         spread = np.clip(finger_targets[:, 0], *hand.SPREAD_RANGE)
         prox = np.clip(finger_targets[:, 1:4], *hand.PROX_RANGE)
         ctrl[:, self.act_finger] = np.concatenate([spread[:, None], prox * (1 + hand.COUPLING)], 1)
@@ -447,8 +461,9 @@ class GraspSim:
             xyz[~mask] = 0.0
             act = self.active[ids]
             on_obj = geom == self.obj_vis_geom[act][:, None]  # MuJoCo's own hits are group 0
-            rgb = np.where(on_obj[..., None], self.obj_rgb[act][:, None],
-                           self.geom_rgb[np.maximum(geom, 0)])  # fmt: skip
+            rgb = np.where(
+                on_obj[..., None], self.obj_rgb[act][:, None], self.geom_rgb[np.maximum(geom, 0)]
+            )
             rgb[~mask] = 0
         else:
             act = self.active[ids]
@@ -489,16 +504,22 @@ class GraspSim:
             xyz[flat] = hit
             rgb = np.zeros((k * n, 3), np.uint8)  # hand/ground geoms' colours, then objects'
             rgb[flat] = self._rgb_table[np.where(hidden, g_occ, len(self.geom_rgb) + obj)]
-            mask, camera, pixel, depth, geom = (a.reshape(k, n) for a in (mask, camera, pixel,
-                                                                          depth, geom))
+            mask, camera, pixel, depth, geom = (
+                a.reshape(k, n) for a in (mask, camera, pixel, depth, geom)
+            )
             xyz, rgb = xyz.reshape(k, n, 3), rgb.reshape(k, n, 3)
-        return Clouds(xyz=xyz, rgb=rgb, mask=mask, geom=geom, camera=camera, pixel=pixel,
-                      depth=depth)  # fmt: skip
+        return Clouds(
+            xyz=xyz, rgb=rgb, mask=mask, geom=geom, camera=camera, pixel=pixel, depth=depth
+        )
 
     def _occluders(
-        self, ids: np.ndarray, row: np.ndarray, slot: np.ndarray, cam: np.ndarray,
+        self,
+        ids: np.ndarray,
+        row: np.ndarray,
+        slot: np.ndarray,
+        cam: np.ndarray,
         vec: np.ndarray,
-    ) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
+    ) -> tuple[np.ndarray, np.ndarray]:
         """MuJoCo's first hit (distance, geom; -1, -1 for none) of the hand and the ground on
         each ray: camera cam[i] along vec[i] in env ids[row[i]], rays packed per env (slot).
 
@@ -530,17 +551,22 @@ class GraspSim:
         return d_occ, g_occ
 
     def _cast_full(
-        self, ids: np.ndarray, cams: list[int], obj_pos: np.ndarray, obj_rot: np.ndarray,
+        self,
+        ids: np.ndarray,
+        cams: list[int],
+        obj_pos: np.ndarray,
+        obj_rot: np.ndarray,
         all_envs: bool,
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:  # fmt: skip
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Every pixel of cameras `cams` in envs ids: dist (depth), geom (k, n), -1 and -1 for a
         miss, and each column's camera and pixel (n,)."""
         rig = self.rig
         cam = np.concatenate([np.full(len(rig.dirs_world[c]), c) for c in cams])
         pix = np.concatenate([np.arange(len(rig.dirs_world[c])) for c in cams])
         ray = rig.first_ray[cam] + pix
-        dist, geom = self.batch.ray(rig.origins[cam], rig.dirs_all[ray], geomgroup=RAY_GROUPS,
-                                    ids=None if all_envs else ids)  # fmt: skip
+        dist, geom = self.batch.ray(
+            rig.origins[cam], rig.dirs_all[ray], geomgroup=RAY_GROUPS, ids=None if all_envs else ids
+        )
         k, n = dist.shape
         row = np.repeat(np.arange(k), n)
         obj = self.active[ids[row]]
@@ -552,9 +578,14 @@ class GraspSim:
         return dist, geom, cam, pix
 
     def _object_hits(
-        self, pos: np.ndarray, rot: np.ndarray, row: np.ndarray, cam: np.ndarray,
-        ray: np.ndarray, obj: np.ndarray,
-    ) -> np.ndarray:  # fmt: skip
+        self,
+        pos: np.ndarray,
+        rot: np.ndarray,
+        row: np.ndarray,
+        cam: np.ndarray,
+        ray: np.ndarray,
+        obj: np.ndarray,
+    ) -> np.ndarray:
         """Depth of each ray's hit on its env's object (inf: none), one path for every cast.
 
         Ray i is row `ray[i]` of the rig's table, from camera cam[i], in env row[i] of the

@@ -104,8 +104,9 @@ class _Episode:
     lift: dict | None = None
 
 
-def _descriptor(description: str, read_only: bool = True, lo: float | None = None,
-                hi: float | None = None) -> ParameterDescriptor:  # fmt: skip
+def _descriptor(
+    description: str, read_only: bool = True, lo: float | None = None, hi: float | None = None
+) -> ParameterDescriptor:
     d = ParameterDescriptor(description=description, read_only=read_only)
     if lo is not None:
         d.floating_point_range = [FloatingPointRange(from_value=lo, to_value=hi, step=0.0)]
@@ -246,37 +247,50 @@ class SimNode(Node):
         self._step_requests = 0
         self._steps_done = 0
         self._periods = 0
-        self.counts = {"periods": 0, "clouds": 0, "commands": 0, "commands_applied": 0,
-                       "commands_stale_episode": 0, "commands_ignored_finished": 0,
-                       "watchdog_holds": 0, "lockstep_republish": 0, "overruns": 0}  # fmt: skip
+        self.counts = {
+            "periods": 0,
+            "clouds": 0,
+            "commands": 0,
+            "commands_applied": 0,
+            "commands_stale_episode": 0,
+            "commands_ignored_finished": 0,
+            "watchdog_holds": 0,
+            "lockstep_republish": 0,
+            "overruns": 0,
+        }
         self._rtf_window = (time.monotonic(), 0)
 
         t = qos.TOPIC_QOS
         self.pub_clock = self.create_publisher(ClockMsg, contract.CLOCK, t[contract.CLOCK])
-        self.pub_js = self.create_publisher(JointState, contract.JOINT_STATES,
-                                            t[contract.JOINT_STATES])  # fmt: skip
-        self.pub_palm = self.create_publisher(cv.PoseStamped, contract.PALM_POSE,
-                                              t[contract.PALM_POSE])  # fmt: skip
-        self.pub_obj = self.create_publisher(cv.PoseStamped, contract.OBJECT_POSE,
-                                             t[contract.OBJECT_POSE])  # fmt: skip
-        self.pub_clouds = [self.create_publisher(PointCloud2, n, t[n])
-                           for n in contract.CAMERA_POINTS]  # fmt: skip
+        self.pub_js = self.create_publisher(
+            JointState, contract.JOINT_STATES, t[contract.JOINT_STATES]
+        )
+        self.pub_palm = self.create_publisher(
+            cv.PoseStamped, contract.PALM_POSE, t[contract.PALM_POSE]
+        )
+        self.pub_obj = self.create_publisher(
+            cv.PoseStamped, contract.OBJECT_POSE, t[contract.OBJECT_POSE]
+        )
+        self.pub_clouds = [
+            self.create_publisher(PointCloud2, n, t[n]) for n in contract.CAMERA_POINTS
+        ]
         self.pub_info = [self.create_publisher(CameraInfo, n, t[n]) for n in contract.CAMERA_INFO]
-        self.pub_object_info = self.create_publisher(String, services.OBJECT_INFO,
-                                                     qos.LATCHED_QOS)  # fmt: skip
+        self.pub_object_info = self.create_publisher(String, services.OBJECT_INFO, qos.LATCHED_QOS)
         self.pub_contact = self.create_publisher(String, services.CONTACT_STATE, qos.STATE_QOS)
         self.pub_stats = self.create_publisher(String, services.STATS, qos.STATE_QOS)
-        self.create_subscription(JointState, contract.COMMAND, self._on_command,
-                                 t[contract.COMMAND])  # fmt: skip
+        self.create_subscription(
+            JointState, contract.COMMAND, self._on_command, t[contract.COMMAND]
+        )
         for name, parse, handle in (
             (contract.SRV_RESET, services.parse_reset, self._reset_response),
             (contract.SRV_DISTURB, services.parse_disturb, self._disturb),
             (contract.SRV_LIFT_TEST, services.parse_lift, self._lift),
         ):
             self.create_service(
-                SetParameters, name,
+                SetParameters,
+                name,
                 lambda rq, rs, n=name, p=parse, h=handle: self._serve(n, p, h, rq, rs),
-            )  # fmt: skip
+            )
         self.create_service(Trigger, contract.SRV_STEP, self._srv_step)
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(float(g("stats_period_s")), self._publish_stats, clock=steady)
@@ -288,8 +302,11 @@ class SimNode(Node):
         self._build_timing(float(g("cloud_rate_hz")), float(g("joint_state_rate_hz")))
         self._thread = threading.Thread(target=self._run, name="sim_loop", daemon=True)
         self._thread.start()
-        mode = ("lockstep on commands" if self.on_command else "lockstep on /grasp/step") \
-            if self.lockstep else f"free-running at real_time_factor {self.rtf:g}"  # fmt: skip
+        mode = (
+            ("lockstep on commands" if self.on_command else "lockstep on /grasp/step")
+            if self.lockstep
+            else f"free-running at real_time_factor {self.rtf:g}"
+        )
         self.get_logger().info(
             f"simulating {self.ep.info['object']['name']}: {mode}, clouds every "
             f"{self.cloud_every} control period(s), joint states at "
@@ -311,8 +328,9 @@ class SimNode(Node):
         control_hz = 1.0 / (n_sub * dt)
         every = max(1, round(control_hz / cloud_rate))
         if self.lockstep and every != 1:
-            self.get_logger().warning("lockstep: one cloud per control period (cloud_rate_hz "
-                                      f"{cloud_rate:g} ignored)")  # fmt: skip
+            self.get_logger().warning(
+                f"lockstep: one cloud per control period (cloud_rate_hz {cloud_rate:g} ignored)"
+            )
             every = 1
         elif abs(control_hz / every - cloud_rate) > 1e-6:
             self.get_logger().warning(
@@ -451,8 +469,9 @@ class SimNode(Node):
         age = self.t_ns - cmd.received_ns
         if not self.lockstep and age > self.command_timeout_ns:
             self.counts["watchdog_holds"] += 1
-            self._set_state("stale", f"no command for {age / NS:.2f} s of sim time: wrist "
-                            "stopped, fingers held")  # fmt: skip
+            self._set_state(
+                "stale", f"no command for {age / NS:.2f} s of sim time: wrist stopped, fingers held"
+            )
             f = self._finger_targets
             if f is not None:
                 self.sim.set_command(np.zeros((1, 3)), f[None])
@@ -506,9 +525,18 @@ class SimNode(Node):
                 keep = sel & clouds.mask[0]
                 xyz, rgb = clouds.xyz[0, keep], clouds.rgb[0, keep]
             self.pub_clouds[ci].publish(cv.cloud_to_msg(xyz, rgb, contract.WORLD_FRAME, stamp))
-            self.pub_info[ci].publish(cv.camera_info_to_msg(
-                cam.width, cam.height, cam.fx, cam.fy, cam.cx, cam.cy,
-                contract.CAMERA_FRAMES[ci], stamp))  # fmt: skip
+            self.pub_info[ci].publish(
+                cv.camera_info_to_msg(
+                    cam.width,
+                    cam.height,
+                    cam.fx,
+                    cam.fy,
+                    cam.cx,
+                    cam.cy,
+                    contract.CAMERA_FRAMES[ci],
+                    stamp,
+                )
+            )
         self._last_cloud_ns = self.t_ns
         self.counts["clouds"] += 1
 
@@ -528,8 +556,9 @@ class SimNode(Node):
             if bool(c.self_collision[0]) and not ep.self_collision:
                 self.get_logger().warning(f"self-collision at t = {self._ep_s():.2f} s")
             if bool(c.ground[0]) and not ep.ground:
-                self.get_logger().warning(f"the hand touches the ground at t = "
-                                          f"{self._ep_s():.2f} s")  # fmt: skip
+                self.get_logger().warning(
+                    f"the hand touches the ground at t = {self._ep_s():.2f} s"
+                )
             ep.self_collision |= bool(c.self_collision[0])
             ep.ground |= bool(c.ground[0])
             ok = sc and rel < SECURE_SPEED
@@ -543,16 +572,25 @@ class SimNode(Node):
                 self.get_logger().info(f"grasp no longer secured at t = {self._ep_s():.2f} s")
             ep.secured = secured
         doc = {
-            "stamp": self.t_ns / NS, "t": self._ep_s(), "episode": ep.index,
+            "stamp": self.t_ns / NS,
+            "t": self._ep_s(),
+            "episode": ep.index,
             "inner": dict(zip(hand.GRASP_PARTS, inner.tolist(), strict=True)),
-            "outer": bool(c.outer[0]), "links": int(c.links[0]),
-            "secured_contacts": sc, "relative_speed": rel, "secured": ep.secured,
+            "outer": bool(c.outer[0]),
+            "links": int(c.links[0]),
+            "secured_contacts": sc,
+            "relative_speed": rel,
+            "secured": ep.secured,
             "secured_at": self._rel(ep.secured_at_ns),
-            "disturbed_at": self._rel(ep.disturbed_at_ns), "disturbances": ep.disturbances,
-            "disturbance": ep.disturbance, "armed": ep.armed is not None,
-            "self_collision": bool(c.self_collision[0]), "ground": bool(c.ground[0]),
-            "finished": ep.finished, "state": self._state,
-        }  # fmt: skip
+            "disturbed_at": self._rel(ep.disturbed_at_ns),
+            "disturbances": ep.disturbances,
+            "disturbance": ep.disturbance,
+            "armed": ep.armed is not None,
+            "self_collision": bool(c.self_collision[0]),
+            "ground": bool(c.ground[0]),
+            "finished": ep.finished,
+            "state": self._state,
+        }
         self.pub_contact.publish(String(data=services.to_json(doc)))
 
     def _ep_s(self) -> float:
@@ -566,9 +604,15 @@ class SimNode(Node):
         t0, s0 = self._rtf_window
         rtf = (self.t_ns - s0) / NS / max(now - t0, 1e-9)
         self._rtf_window = (now, self.t_ns)
-        doc = {"node": self.get_name(), "state": self._state, "episode": self.ep.index,
-               "sim_time": self.t_ns / NS, "real_time_factor": rtf, **self.counts,
-               "dropped": dict(self.drops.counts)}  # fmt: skip
+        doc = {
+            "node": self.get_name(),
+            "state": self._state,
+            "episode": self.ep.index,
+            "sim_time": self.t_ns / NS,
+            "real_time_factor": rtf,
+            **self.counts,
+            "dropped": dict(self.drops.counts),
+        }
         self.pub_stats.publish(String(data=services.to_json(doc)))
         total = self.drops.total()
         if total > self._logged_drops:
@@ -642,12 +686,20 @@ class SimNode(Node):
             yaw = req.yaw if req.yaw is not None else pl.yaw
             vel = None
             if req.motion != "static":
-                vel = np.asarray(req.velocity) if req.velocity is not None else (
-                    pl.velocity if req.motion == "slide" else pl.carried)  # fmt: skip
+                vel = (
+                    np.asarray(req.velocity)
+                    if req.velocity is not None
+                    else (pl.velocity if req.motion == "slide" else pl.carried)
+                )
             self.sim = sim
-            sim.reset([0], [0], xy[None], obj_yaw=[yaw],
-                      obj_vel=vel[None] if req.motion == "slide" else None,
-                      carried_vel=vel[None] if req.motion == "carried" else None)  # fmt: skip
+            sim.reset(
+                [0],
+                [0],
+                xy[None],
+                obj_yaw=[yaw],
+                obj_vel=vel[None] if req.motion == "slide" else None,
+                carried_vel=vel[None] if req.motion == "carried" else None,
+            )
             start.update(
                 x=float(xy[0]),
                 y=float(xy[1]),
@@ -680,11 +732,20 @@ class SimNode(Node):
         self._periods = 0
         start["seed"] = seed if seed is not None else [self.base_seed, index]
         info = {
-            "episode": index, "reset_stamp": self.t_ns / NS, "reset_ns": self.t_ns,
-            "object": {"name": spec.name, "rgba": list(spec.rgba), "mass": float(spec.mass),
-                       "source": spec.source, "height": spec.height, "radius": spec.radius},
-            **start, "filter_start": filter_start.tolist(),
-        }  # fmt: skip
+            "episode": index,
+            "reset_stamp": self.t_ns / NS,
+            "reset_ns": self.t_ns,
+            "object": {
+                "name": spec.name,
+                "rgba": list(spec.rgba),
+                "mass": float(spec.mass),
+                "source": spec.source,
+                "height": spec.height,
+                "radius": spec.radius,
+            },
+            **start,
+            "filter_start": filter_start.tolist(),
+        }
         self.ep.info = info
         self.pub_object_info.publish(String(data=services.to_json(info)))
         self._publish_tick()
@@ -712,17 +773,25 @@ class SimNode(Node):
                 self.get_logger().error(f"/grasp/disturb refused: {why}")
                 return services.fill_response(response, False, why)
             if ep.armed is not None:
-                why = (f"a push is armed already ({ep.armed.as_dict()}); it fires, or a reset "
-                       "discards it")  # fmt: skip
+                why = (
+                    f"a push is armed already ({ep.armed.as_dict()}); it fires, or a reset "
+                    "discards it"
+                )
                 self.get_logger().error(f"/grasp/disturb refused: {why}")
                 return services.fill_response(response, False, why)
             ep.armed = req
-            out = {**req.as_dict(), "armed": True, "episode": ep.index, "stamp": self.t_ns / NS,
-                   "t": self._ep_s()}  # fmt: skip
+            out = {
+                **req.as_dict(),
+                "armed": True,
+                "episode": ep.index,
+                "stamp": self.t_ns / NS,
+                "t": self._ep_s(),
+            }
         self.get_logger().info(
             f"push armed at t = {out['t']:.2f} s: fires once the hand is within "
             f"{req.within * 100:.1f} cm of the object"
-            + (f" or at t = {req.latest:.2f} s" if req.latest is not None else ""))
+            + (f" or at t = {req.latest:.2f} s" if req.latest is not None else "")
+        )
         return services.fill_response(response, True, out)
 
     def _fire_if_due(self) -> None:
@@ -734,16 +803,23 @@ class SimNode(Node):
         self.ep.armed = None
         out = self._apply(req)
         out["distance"] = d
-        self.get_logger().info(f"armed push fired at t = {t:.2f} s, hand-object distance "
-                               f"{d * 100:.1f} cm: {out['vector']} m/s (world)")  # fmt: skip
+        self.get_logger().info(
+            f"armed push fired at t = {t:.2f} s, hand-object distance "
+            f"{d * 100:.1f} cm: {out['vector']} m/s (world)"
+        )
 
     def _apply(self, req: services.DisturbRequest) -> dict:
         """Apply a disturbance now (lock held); returns what the service answers with, the
         vector in the world frame."""
         sim, ep = self.sim, self.ep
         mass = float(sim.obj_mass[sim.active[0]])
-        out = {**req.as_dict(), "episode": ep.index, "stamp": self.t_ns / NS,
-               "t": self._ep_s(), "mass": mass}  # fmt: skip
+        out = {
+            **req.as_dict(),
+            "episode": ep.index,
+            "stamp": self.t_ns / NS,
+            "t": self._ep_s(),
+            "mass": mass,
+        }
         vec = None if req.vector is None else np.asarray(req.vector, dtype=float)
         if vec is not None and req.frame == "palm":  # palm x = approach direction, z up
             vec = hand.yaw_matrix(float(sim.qpos[0, sim.wrist_qadr[3]])) @ vec
@@ -770,40 +846,55 @@ class SimNode(Node):
         with self._cond:
             ep, sim = self.ep, self.sim
             if ep.finished:
-                why = (f"the lift test already ran in episode {ep.index}; call "
-                       f"{contract.SRV_RESET} first")  # fmt: skip
+                why = (
+                    f"the lift test already ran in episode {ep.index}; call "
+                    f"{contract.SRV_RESET} first"
+                )
                 self.get_logger().error(f"/grasp/lift_test refused: {why}")
                 return services.fill_response(response, False, why)
             c = sim.contacts()
             before = {
                 "inner": dict(zip(hand.GRASP_PARTS, c.inner_parts[0].tolist(), strict=True)),
-                "links": int(c.links[0]), "secured": ep.secured,
+                "links": int(c.links[0]),
+                "secured": ep.secured,
                 "secured_contacts": bool(secured_contacts(c.inner_parts)[0]),
-            }  # fmt: skip
+            }
             interaction = self._ep_s()
             ep.finished = True
             if ep.armed is not None:
-                self.get_logger().warning(f"the lift test discards the armed push "
-                                          f"{ep.armed.as_dict()}")  # fmt: skip
+                self.get_logger().warning(
+                    f"the lift test discards the armed push {ep.armed.as_dict()}"
+                )
                 ep.armed = None
             self._set_state("lift test", f"{req.test} at t = {interaction:.2f} s")
             wall = time.monotonic()
-            res = lift.lift_test(sim, shake=req.test == "shake",
-                                 rng=np.random.default_rng(req.seed))[0]  # fmt: skip
+            res = lift.lift_test(
+                sim, shake=req.test == "shake", rng=np.random.default_rng(req.seed)
+            )[0]
             wall = time.monotonic() - wall
             self.t_ns += int(round(lift.DURATION * NS))
             sa, da = self._rel(ep.secured_at_ns), self._rel(ep.disturbed_at_ns)
             out = {
-                **res.as_dict(), "test": req.test, "seed": req.seed, "episode": ep.index,
-                "object": ep.info["object"]["name"], "interaction_s": interaction,
-                "before": before, "first_contact_at": self._rel(ep.first_contact_ns),
-                "first_secured_at": self._rel(ep.first_secured_ns), "secured_at": sa,
-                "disturbed_at": da, "disturbances": ep.disturbances,
-                "recovery_time": (sa - da) if (res.success and sa is not None and da is not None
-                                               and sa >= da) else None,
-                "outer_contact": ep.outer_contact, "self_collision": ep.self_collision,
-                "ground": ep.ground, "wall_s": wall,
-            }  # fmt: skip
+                **res.as_dict(),
+                "test": req.test,
+                "seed": req.seed,
+                "episode": ep.index,
+                "object": ep.info["object"]["name"],
+                "interaction_s": interaction,
+                "before": before,
+                "first_contact_at": self._rel(ep.first_contact_ns),
+                "first_secured_at": self._rel(ep.first_secured_ns),
+                "secured_at": sa,
+                "disturbed_at": da,
+                "disturbances": ep.disturbances,
+                "recovery_time": (sa - da)
+                if (res.success and sa is not None and da is not None and sa >= da)
+                else None,
+                "outer_contact": ep.outer_contact,
+                "self_collision": ep.self_collision,
+                "ground": ep.ground,
+                "wall_s": wall,
+            }
             if req.test == "shake":
                 out["shake_forces"] = res.shake_forces
             ep.lift = out
