@@ -156,23 +156,24 @@ def test_frozen_lift_phase_holds_the_last_targets_like_the_lift_test(specs):
         sim = env.sim
         for _ in range(cfg.max_steps):
             env.step(close)
-        ctrl_end = sim.ctrl[0, sim.act_finger].copy()
+        ctrl_end = sim.finger_target[0].copy()
         wrist_end = sim.wrist_q()[0].copy()
         fingers, wrist, carried = [], [], []
         for k in range(cfg.lift_steps - 1):  # stop before the auto-reset
             a = close if lift_actions is None else lift_actions[k]
             _, _, term, _, infos = env.step(a)
             assert not term.any()
-            fingers.append(sim.ctrl[0, sim.act_finger].copy())
+            fingers.append(sim.finger_target[0].copy())
             wrist.append(sim.wrist_q()[0].copy())
             carried.append(infos[0]["r/carried"])
         return ctrl_end, wrist_end, np.array(fingers), np.array(wrist), sim.qpos[0].copy(), carried
 
     ctrl_end, wrist_end, fingers, wrist, qpos, carried = run(True, wild)
     np.testing.assert_array_equal(fingers, np.broadcast_to(ctrl_end, fingers.shape))
-    # x, y and yaw stay where the interaction left them (up to the velocity servo's give)
+    # x, y and yaw stay where the interaction left them, up to the velocity servo's give
+    # (the rate-limited fingers may still be closing on the apple when the lift begins)
     np.testing.assert_allclose(
-        wrist[:, [0, 1, 3]], np.broadcast_to(wrist_end[[0, 1, 3]], (len(wrist), 3)), atol=5e-3
+        wrist[:, [0, 1, 3]], np.broadcast_to(wrist_end[[0, 1, 3]], (len(wrist), 3)), atol=1e-2
     )
     assert carried[-1] > 0.9  # the closed grasp of the apple comes along
     _, _, _, _, qpos_zero, _ = run(True, None)

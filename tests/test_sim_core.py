@@ -49,6 +49,55 @@ def test_joint_ranges_and_coupling(sim):
         assert lo - np.radians(1) <= q[i(name)] <= hi + np.radians(1), name
 
 
+def _flexion_trace(sim: GraspSim, target: float, periods: int, split: int = 1) -> np.ndarray:
+    """Finger joints (substeps + 1, 8) while every finger is commanded to `target` at once,
+    each control period stepped in `split` equal calls (the sim node's ticks)."""
+    qs = [sim.finger_q()[0]]
+    for _ in range(periods):
+        sim.set_command(np.zeros((1, 3)), np.array([[0.0, target, target, target]]))
+        for _ in range(split):
+            for _ in range(sim.cfg.n_substeps // split):
+                sim.step(1)
+                qs.append(sim.finger_q()[0])
+    return np.array(qs)
+
+
+def test_finger_motion_is_limited_to_the_hands_speed(sim):
+    """A target 1.6 rad away is reached no faster than the BH8's flexion speed (QDOT_MAX: about
+    1 s for the 140 deg range), whatever the command; a nearby target within one period."""
+    sim.reset([0], [0], np.array([[0.45, 0.2]]))  # nothing in the way
+    i = hand.FINGER_JOINTS.index
+    qs = _flexion_trace(sim, 1.6, periods=25)
+    dt = sim.dt
+    for f in hand.FINGERS:
+        tendon = qs[:, i(f"{f}_prox")] + qs[:, i(f"{f}_dist")]
+        # mean speed over any 0.1 s: the setpoint's limit plus the servo's catching up
+        w = int(round(0.1 / dt))
+        speed = np.abs(tendon[w:] - tendon[:-w]) / (w * dt)
+        assert speed.max() <= 1.06 * scene.finger_rate(1), f
+        reached = np.argmax(np.abs(qs[:, i(f"{f}_prox")] - 1.6) < 0.05) * dt
+        assert reached >= 0.95 * 1.6 / hand.QDOT_MAX[1], f
+        assert reached <= 1.6 / hand.QDOT_MAX[1] + 0.1, f  # and not much slower
+    # (the unlimited PD layer took 0.09 s for this.) A small step's setpoint lands within one
+    # control period and stays; the joint follows it
+    qs = _flexion_trace(sim, 1.55, periods=1)
+    np.testing.assert_allclose(sim.act[0, sim.finger_actadr], sim.finger_target[0], atol=1e-12)
+    qs = _flexion_trace(sim, 1.55, periods=4)
+    np.testing.assert_allclose(sim.act[0, sim.finger_actadr], sim.finger_target[0], atol=1e-12)
+    assert abs(qs[-1, i("f1_prox")] - 1.55) < 0.02
+
+
+def test_setpoints_do_not_depend_on_how_a_period_is_stepped(cube):
+    """The node steps a control period in ticks, the env in one call: the same trajectory,
+    bit for bit (the setpoint speed is set once per command)."""
+    runs = []
+    for split in (1, 5):
+        s = GraspSim([cube], n_envs=1)
+        s.reset([0], [0], np.array([[0.06, 0.0]]), wrist=np.zeros((1, 4)))
+        runs.append(np.concatenate([_flexion_trace(s, t, 6, split) for t in (2.4, 0.3, 1.2)]))
+    np.testing.assert_array_equal(runs[0], runs[1])
+
+
 def test_torque_switch_distal_keeps_closing_when_proximal_blocked(sim):
     # the cube sits between the fingers just in front of the palm: the proximal links touch its
     # sides almost at once, and the distal links keep closing round it.

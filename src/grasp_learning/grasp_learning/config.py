@@ -77,6 +77,33 @@ class EnvConfig:
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
 
+    def validate(self) -> None:
+        """Refuse values that would fail later (`n_substeps: 0` divides by zero in the timing)."""
+        if not isinstance(self.n_substeps, int) or isinstance(self.n_substeps, bool):
+            raise ValueError(f"n_substeps must be an integer, not {self.n_substeps!r}")
+        if self.n_substeps < 1:
+            raise ValueError(f"n_substeps must be >= 1, not {self.n_substeps}")
+        if not self.episode_seconds >= self.control_dt:
+            raise ValueError("episode_seconds must be at least one control period")
+        if not self.lift_seconds >= 0:
+            raise ValueError(f"lift_seconds must be >= 0, not {self.lift_seconds!r}")
+        if not self.action_cutoff_hz > 0:
+            raise ValueError(f"action_cutoff_hz must be positive, not {self.action_cutoff_hz!r}")
+        probs = ("p_close_fingers", "p_shallow_grasp", "p_slide", "p_carried")
+        for name in probs:
+            if not 0.0 <= getattr(self, name) <= 1.0:
+                raise ValueError(f"{name} must lie in [0, 1], not {getattr(self, name)!r}")
+        if self.p_close_fingers + self.p_shallow_grasp > 1.0 + 1e-9:
+            raise ValueError("p_close_fingers + p_shallow_grasp must not exceed 1")
+        if self.p_slide + self.p_carried > 1.0 + 1e-9:
+            raise ValueError("p_slide + p_carried must not exceed 1")
+        if not self.noise_sigma >= 0:
+            raise ValueError(f"noise_sigma must be >= 0, not {self.noise_sigma!r}")
+        if not self.objects:
+            raise ValueError("objects must name at least one object")
+        if not isinstance(self.nthread, int) or self.nthread < 1:
+            raise ValueError(f"nthread must be a positive integer, not {self.nthread!r}")
+
     @classmethod
     def from_dict(cls, d: dict) -> EnvConfig:
         d = dict(d)
@@ -95,7 +122,9 @@ class EnvConfig:
                 raise ValueError(f"unknown reward terms: {sorted(bad)}; known: {sorted(scales)}")
             scales.update(d["reward_scales"])
             d["reward_scales"] = scales
-        return cls(**d)
+        cfg = cls(**d)
+        cfg.validate()
+        return cfg
 
 
 def default_config() -> EnvConfig:

@@ -16,12 +16,13 @@ lift test itself.
 
 from __future__ import annotations
 
+import copy
 from dataclasses import dataclass
 
 import gymnasium as gym
 import numpy as np
 
-from grasp_learning import reward
+from grasp_learning import reward, schedule
 from grasp_learning.config import EnvConfig, default_config
 from grasp_msgs_py import actions, hand, obs_layout
 from grasp_perception_node.noise import add_noise
@@ -89,6 +90,17 @@ class GraspVecEnv:
         self.rngs = [
             np.random.default_rng([int(seed), env_index_offset + i]) for i in range(self.n_envs)
         ]
+
+    def set_env_values(self, values: dict[str, float]) -> None:
+        """Scheduled config values (`grasp_learning.schedule`), used from the next step on, on
+        this env's own copy of its config (the caller's stays as it was)."""
+        if not getattr(self, "_own_cfg", False):
+            self.cfg, self._own_cfg = copy.deepcopy(self.cfg), True
+        schedule.apply_env_values(self.cfg, values)
+
+    def get_env_values(self, keys: list[str]) -> list[dict[str, float]]:
+        """The values of `keys` this env steps with now (one dict, as ParallelVecEnv's list)."""
+        return [schedule.read_env_values(self.cfg, keys)]
 
     def force_start(self, env: int, **start) -> None:
         """Fix the next reset of `env`: obj, kind, motion, placement, noise_seed (see `_draw`)."""

@@ -9,6 +9,7 @@ same as in one `GraspVecEnv(n_envs)`), the whole step runs in parallel.
 from __future__ import annotations
 
 import multiprocessing as mp
+import signal
 from multiprocessing.connection import Connection
 
 import gymnasium as gym
@@ -20,6 +21,10 @@ from grasp_msgs_py import actions, obs_layout
 
 
 def _worker(conn: Connection, n: int, cfg: EnvConfig, seed: int, offset: int) -> None:
+    # A terminal's Ctrl-C (or a group-wide SIGTERM) reaches every process of the group: the
+    # trainer handles it and closes the workers itself, so that a checkpoint can still be saved.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
     env = GraspVecEnv(n, cfg, seed=seed, env_index_offset=offset)
     try:
         while True:
@@ -28,6 +33,11 @@ def _worker(conn: Connection, n: int, cfg: EnvConfig, seed: int, offset: int) ->
                 conn.send(env.step(arg))
             elif cmd == "reset":
                 conn.send(env.reset())
+            elif cmd == "set_env_values":
+                env.set_env_values(arg)
+                conn.send(None)
+            elif cmd == "get_env_values":
+                conn.send(env.get_env_values(arg)[0])
             elif cmd == "close":
                 break
     except (EOFError, KeyboardInterrupt):
@@ -74,6 +84,19 @@ class ParallelVecEnv:
         for c in self.conns:
             c.send(("reset", None))
         return np.concatenate([c.recv() for c in self.conns])
+
+    def set_env_values(self, values: dict[str, float]) -> None:
+        """Scheduled config values (`grasp_learning.schedule`) in every worker."""
+        for c in self.conns:
+            c.send(("set_env_values", values))
+        for c in self.conns:
+            c.recv()
+
+    def get_env_values(self, keys: list[str]) -> list[dict[str, float]]:
+        """Each worker's current values of `keys` (one dict per worker)."""
+        for c in self.conns:
+            c.send(("get_env_values", keys))
+        return [c.recv() for c in self.conns]
 
     def step(self, action: np.ndarray):
         for c, a in zip(self.conns, np.split(np.asarray(action), self._split), strict=True):

@@ -1,14 +1,15 @@
 """PPO training of the unified reach-grasp-recover policy (paper section III-A), on 2 cores.
 
 Readable top to bottom in the spirit of CleanRL's ppo_continuous_action.py: every
-hyperparameter is a field of `TrainConfig` with a one-line docstring; an experiment file
-(configs/*.json) overrides them by name. stable-baselines3's PPO runs the algorithm on the
-project's own vector environment (all envs in one process, physics and rays on both cores).
+hyperparameter is a field of `TrainConfig` with a one-line docstring; the recipe
+(configs/grasp.json, the default) overrides them by name, and whatever changes during a run is
+its `schedule` (`grasp_learning.schedule`), so one command goes from random weights to a policy.
+stable-baselines3's PPO runs the algorithm on the project's vector environment, split over two
+worker processes.
 
-    grasp_train --config configs/ppo_full.json --run runs/ppo_full            # start
-    grasp_train --config configs/ppo_full.json --run runs/ppo_full --resume   # go on
-    grasp_train ... --export models/ppo_grasp                                 # ship the best
-    grasp_train --config C --run R --resume --init-actor models/ppo_grasp     # warm start
+    grasp_train --config configs/grasp.json --run runs/grasp --seed 1          # start
+    grasp_train --config configs/grasp.json --run runs/grasp --seed 1 --resume # go on
+    grasp_train ... --export models/ppo_grasp                                  # ship the best
 
 Logs: runs/<name>/progress.csv and TensorBoard (every reward term separately, Fig. 8), the
 periodic evaluation (lift success on the training objects only, never the unseen set) in
@@ -35,6 +36,9 @@ import numpy as np
 import torch
 
 from grasp_learning.config import EnvConfig, default_config
+from grasp_learning.schedule import Schedule
+
+ACTIVATIONS = {"tanh": torch.nn.Tanh, "relu": torch.nn.ReLU}
 
 
 @dataclass
@@ -45,7 +49,7 @@ class TrainConfig:
     """environment steps (policy steps of one env) to train for"""
     n_envs: int = 16
     """environments stepped together (mujoco.batch on both cores)"""
-    n_workers: int = 1
+    n_workers: int = 2
     """processes the environments are split over (2: perception and reward on both cores)"""
     n_steps: int = 128
     """steps per env per rollout (rollout = n_envs * n_steps transitions)"""
@@ -91,8 +95,44 @@ class TrainConfig:
     tied ones the highest close-fingers recovery (then the latest) is best/"""
     torch_threads: int = 2
     """threads of the PPO update"""
+    schedule: dict = field(default_factory=dict)
+    """values as functions of the env step (`grasp_learning.schedule`): learning_rate,
+    ent_coef, clip_range, env.p_*, env.noise_sigma, env.reward_scales.<term>"""
     env: EnvConfig = field(default_factory=default_config)
     """the environment (reward scales, key initial states, ...)"""
+
+    def validate(self) -> None:
+        """Refuse values that would fail later (a division by zero, an empty batch)."""
+        positive = ("total_timesteps", "n_envs", "n_workers", "n_steps", "batch_size", "n_epochs")
+        for name in positive:
+            v = getattr(self, name)
+            if not isinstance(v, int) or isinstance(v, bool) or v < 1:
+                raise ValueError(f"{name} must be a positive integer, not {v!r}")
+        if self.n_envs % self.n_workers:
+            raise ValueError(f"n_envs {self.n_envs} must be a multiple of n_workers")
+        if (self.n_envs * self.n_steps) % self.batch_size:
+            raise ValueError(
+                f"batch_size {self.batch_size} must divide a rollout of n_envs * n_steps = "
+                f"{self.n_envs * self.n_steps} transitions"
+            )
+        for name in ("learning_rate", "clip_range", "clip_obs"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"{name} must be positive, not {getattr(self, name)!r}")
+        for name in ("gamma", "gae_lambda"):
+            if not 0.0 < getattr(self, name) <= 1.0:
+                raise ValueError(f"{name} must lie in (0, 1], not {getattr(self, name)!r}")
+        for name in ("ent_coef", "vf_coef", "max_grad_norm", "checkpoint_minutes"):
+            if not getattr(self, name) >= 0:
+                raise ValueError(f"{name} must be >= 0, not {getattr(self, name)!r}")
+        for name in ("eval_every", "eval_trials"):
+            if not isinstance(getattr(self, name), int) or getattr(self, name) < 1:
+                raise ValueError(f"{name} must be a positive integer")
+        if self.activation not in ACTIVATIONS:
+            raise ValueError(f"activation must be one of {sorted(ACTIVATIONS)}")
+        if not self.hidden or any(not isinstance(h, int) or h < 1 for h in self.hidden):
+            raise ValueError(f"hidden must be a list of positive layer sizes, not {self.hidden!r}")
+        Schedule(self.schedule)
+        self.env.validate()
 
     @classmethod
     def from_file(cls, path: str | Path | None) -> TrainConfig:
@@ -114,7 +154,12 @@ class TrainConfig:
             env = EnvConfig.from_dict(d.pop("env", {}))
         except (TypeError, ValueError) as e:
             raise SystemExit(f"{p}: bad env section ({e})") from e
-        return cls(**d, env=env)
+        cfg = cls(**d, env=env)
+        try:
+            cfg.validate()
+        except (TypeError, ValueError) as e:
+            raise SystemExit(f"{p}: {e}") from e
+        return cfg
 
     def to_dict(self) -> dict:
         d = dataclasses.asdict(self)
@@ -142,7 +187,7 @@ def make_model(cfg: TrainConfig, venv):
         device="cpu",
         policy_kwargs={
             "net_arch": {"pi": list(cfg.hidden), "vf": list(cfg.hidden)},
-            "activation_fn": {"tanh": torch.nn.Tanh, "relu": torch.nn.ReLU}[cfg.activation],
+            "activation_fn": ACTIVATIONS[cfg.activation],
             "log_std_init": cfg.log_std_init,
         },
         verbose=0,
@@ -303,6 +348,26 @@ def train(
     (run_dir / "config.json").write_text(json.dumps(cfg.to_dict(), indent=2) + "\n")
     venv = make_venv(cfg)
     model = make_model(cfg, venv)
+    sched = Schedule(cfg.schedule)
+    raw_env = venv.venv.env  # GraspVecEnv or ParallelVecEnv under VecNormalize and SB3VecEnv
+    env_keys = list(sched.env_values(0))
+    # SB3 asks its schedules for "progress remaining"; ours are functions of the env step, read
+    # from the model itself, so that a resumed run gets the values of an uninterrupted one
+    model.lr_schedule = lambda _: sched.value(
+        "learning_rate", model.num_timesteps, cfg.learning_rate
+    )
+    model.clip_range = lambda _: sched.value("clip_range", model.num_timesteps, cfg.clip_range)
+
+    def apply_schedule() -> dict[str, float]:
+        """Set the scheduled values for the coming rollout; returns what the envs now use."""
+        n = model.num_timesteps
+        model.ent_coef = sched.value("ent_coef", n, cfg.ent_coef)
+        if not env_keys:
+            return {}
+        raw_env.set_env_values(sched.env_values(n))
+        used = raw_env.get_env_values(env_keys)
+        return {k: used[0][k] for k in env_keys} if all(u == used[0] for u in used) else {}
+
     state = {
         "wall_s": 0.0,
         "best_lift": -1.0,
@@ -350,10 +415,12 @@ def train(
             print(f"actor and observation statistics from {init_actor}")
     writer = SummaryWriter(str(run_dir / "tb"))
     csv_path = run_dir / "progress.csv"
+    sched_columns = [f"sched/{k}" for k in sched.values(0)]
     columns = (
         ["steps", "wall_s", "fps", "ep_return", "ep_length", "ep_self_collision"]
         + [f"r/{t}" for t in TERMS]
         + ["policy_loss", "value_loss", "approx_kl", "std"]
+        + sched_columns
     )
     new_csv = not (resume and csv_path.exists())
     if not new_csv:
@@ -381,8 +448,15 @@ def train(
                 unit="step",
                 dynamic_ncols=True,
                 smoothing=0.05,
+                mininterval=0.1 if sys.stderr.isatty() else 30.0,  # a log file gets a line in 30 s
             )
             self.steps0, self.tfps = self.model.num_timesteps, time.time()
+            self.used: dict[str, float] = {}
+
+        def _on_rollout_start(self) -> None:
+            n = self.model.num_timesteps
+            self.used = {k: v for k, v in sched.values(n).items() if not k.startswith("env.")}
+            self.used.update({f"env.{k}": v for k, v in apply_schedule().items()})
 
         def _on_step(self) -> bool:
             for info in self.locals["infos"]:
@@ -414,6 +488,8 @@ def train(
                 "value_loss": logs.get("train/value_loss", float("nan")),
                 "approx_kl": logs.get("train/approx_kl", float("nan")),
                 "std": float(torch.exp(self.model.policy.log_std.detach()).mean()),
+                # the scheduled values this rollout ran with, read back from the envs
+                **{f"sched/{k}": self.used.get(k, float("nan")) for k in sched.values(0)},
             }
             csv_out.writerow([row[c] for c in columns])
             csv_file.flush()
@@ -484,6 +560,7 @@ def train(
 
     old = signal.signal(signal.SIGINT, on_signal), signal.signal(signal.SIGTERM, on_signal)
     try:
+        apply_schedule()  # before SB3's first reset draws the first episodes
         remaining = cfg.total_timesteps - model.num_timesteps
         if remaining > 0:
             model.learn(
@@ -503,22 +580,33 @@ def train(
     return {"model": model, "venv": venv, "state": state}
 
 
+RECIPE = Path(__file__).resolve().parents[3] / "configs" / "grasp.json"
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="grasp_train", description=__doc__.split("\n")[0])
-    ap.add_argument("--config", help="experiment JSON (configs/*.json); default: built-in")
-    ap.add_argument("--run", default="runs/ppo_full", help="run directory (logs, checkpoints)")
+    ap.add_argument(
+        "--config",
+        default=str(RECIPE) if RECIPE.exists() else None,
+        help="training config (default: the recipe, configs/grasp.json)",
+    )
+    ap.add_argument("--run", default="runs/grasp", help="run directory (logs, checkpoints)")
+    ap.add_argument("--seed", type=int, help="override the config's seed")
     ap.add_argument("--resume", action="store_true", help="continue from <run>/checkpoint.pt")
     ap.add_argument(
         "--init-actor",
         type=Path,
         metavar="MODEL_DIR",
         help="with --resume, once per run directory: replace the checkpoint's "
-        "actor and observation statistics by a shipped policy's (a warm start)",
+        "actor and observation statistics by a shipped policy's (a warm start; "
+        "not part of the recipe)",
     )
     ap.add_argument("--total-timesteps", type=int, help="override total_timesteps")
     ap.add_argument("--export", help="after training, copy <run>/best to this model directory")
     args = ap.parse_args(argv)
     cfg = TrainConfig.from_file(args.config)
+    if args.seed is not None:
+        cfg.seed = args.seed
     if args.total_timesteps is not None:
         if args.total_timesteps <= 0:
             ap.error("--total-timesteps must be positive")

@@ -153,12 +153,7 @@ def reset_to(sim: GraspSim, env: int, obj: int, ks: KeyStart) -> None:
     )
     if not ks.close_steps:
         return
-    keep = sim.ctrl.copy()
-    v = np.zeros((sim.n_envs, 3))
-    f = np.zeros((sim.n_envs, 4))
-    f[env] = ks.close_targets
+    v = np.zeros((1, 3))
     for _ in range(ks.close_steps):
-        sim.set_command(v, f)
-        others = np.arange(sim.n_envs) != env
-        sim.ctrl[others] = keep[others]
+        sim.set_command(v, np.asarray(ks.close_targets, float)[None], env_ids=[env])
         sim.step(env_ids=[env])

@@ -7,7 +7,10 @@ Everything runs inside MuJoCo at 500 Hz so that many substeps need no Python:
   both joints with stiffness ratio 1 : 1/COUPLING set q_dist = COUPLING * q_prox while nothing
   blocks the finger; when contact stops the proximal link the tendon error grows and the same
   motor keeps closing the distal link (the BH's TorqueSwitch behaviour);
-- spread: a position actuator on finger 1's spread joint, finger 2 follows by an equality.
+- spread: a servo on finger 1's spread joint, finger 2 follows by an equality;
+- every finger motor tracks a setpoint that moves at no more than the BH8's joint speeds
+  (`hand.QDOT_MAX`: 140 deg of flexion in about 1 s, 180 deg of spread in 0.5 s), as the real
+  hand's motors do, however far the policy moves its target at once.
 Each object gets its own model (`build_models`, padded to one MjData layout); `GraspSim` runs
 each simulation on its object's model.
 """
@@ -169,6 +172,15 @@ def hand_xml() -> str:
     </body>"""
 
 
+def finger_rate(motor: int) -> float:
+    """Setpoint speed limit of finger motor `motor` (hand.FINGER_MOTORS order) in its own
+    units: rad/s of the spread joint, rad/s of the flexion tendon q_prox + q_dist (the
+    proximal joint's QDOT_MAX while the distal follows it at COUPLING)."""
+    if motor == 0:
+        return float(hand.QDOT_MAX[0])
+    return float(hand.QDOT_MAX[motor]) * (1.0 + hand.COUPLING)
+
+
 def _actuators_xml() -> str:
     acts = []
     for j, kp, kv, frc, motor in (
@@ -184,16 +196,22 @@ def _actuators_xml() -> str:
             f'biastype="affine" gainprm="{kp}" biasprm="0 {-kp} {-kv}" ctrlrange="{-vmax} {vmax}" '
             f'actrange="{_fmt(rng)}" forcerange="{-frc} {frc}"/>'
         )
+    # Finger motors: integrated-velocity setpoints too, so that the setpoint (the activation)
+    # moves at no more than the hand's joint speed (`hand.QDOT_MAX`) however far a new target
+    # is; `GraspSim` sets the setpoint's velocity (ctrl) once per control period. A stiff PD
+    # servo tracks the setpoint, on the spread joint and on each finger's flexion tendon.
     tau = hand.TAU_MAX
-    acts.append(
-        f'<position name="spread" joint="f1_spread" kp="{SPREAD_KP}" kv="{SPREAD_KV}" '
-        f'ctrlrange="{_fmt(hand.SPREAD_RANGE)}" forcerange="{-tau[0]} {tau[0]}"/>'
-    )
     tmax = hand.PROX_RANGE[1] * (1.0 + hand.COUPLING)
-    for i, f in enumerate(hand.FINGERS):
+    motors = [("spread", 'joint="f1_spread"', SPREAD_KP, SPREAD_KV, hand.SPREAD_RANGE)]
+    for f in hand.FINGERS:
+        motors.append((f, f'tendon="{f}_flex"', FINGER_KP, FINGER_KV, (0.0, tmax)))
+    for i, (name, target, kp, kv, rng) in enumerate(motors):
+        vmax = finger_rate(i)
         acts.append(
-            f'<position name="{f}" tendon="{f}_flex" kp="{FINGER_KP}" kv="{FINGER_KV}" '
-            f'ctrlrange="0 {tmax:.9g}" forcerange="{-tau[i + 1]} {tau[i + 1]}"/>'
+            f'<general name="{name}" {target} dyntype="integrator" gaintype="fixed" '
+            f'biastype="affine" gainprm="{kp}" biasprm="0 {-kp} {-kv}" '
+            f'ctrlrange="{-vmax:.9g} {vmax:.9g}" actrange="{_fmt(rng)}" '
+            f'forcerange="{-tau[i]} {tau[i]}"/>'
         )
     return "<actuator>" + "".join(acts) + "</actuator>"
 

@@ -112,6 +112,12 @@ class GraspSim:
         self.act_wrist = np.array([m.actuator(n).id for n in hand.WRIST_MOTORS])
         self.act_finger = np.array([m.actuator(n).id for n in hand.FINGER_MOTORS])
         self.wrist_actadr = m.actuator_actadr[self.act_wrist]
+        self.finger_actadr = m.actuator_actadr[self.act_finger]
+        self.finger_rate = np.array([scene.finger_rate(i) for i in range(len(self.act_finger))])
+        # the finger motors' targets (E, 4: spread, tendons) and the substeps left of the
+        # control period in which the last command moves their setpoints there
+        self.finger_target = np.zeros((n_envs, len(self.act_finger)))
+        self._period_left = np.zeros(n_envs, np.int64)
         self.home_qpos = m.qpos0.copy()
 
         names = [m.sensor(i).name for i in range(m.nsensor)]
@@ -225,9 +231,11 @@ class GraspSim:
         self.qvel[ids] = qvel
         act = np.zeros((k, self.model.na))
         act[:, self.wrist_actadr] = wq
+        act[:, self.finger_actadr] = self._finger_ctrl(fq)
         self.act[ids] = act
         self.ctrl[ids] = 0.0
-        self.ctrl[ids[:, None], self.act_finger[None]] = self._finger_ctrl(fq)
+        self.finger_target[ids] = act[:, self.finger_actadr]
+        self._period_left[ids] = 0
         self.xfrc[ids] = 0.0
         self.vz[ids] = 0.0
         d = self.dist
@@ -246,31 +254,49 @@ class GraspSim:
         return np.stack([fq[:, i("f1_spread")], *tendon], axis=1)
 
     # ------------------------------------------------------------------ commands
-    def set_command(self, v_palm: np.ndarray, finger_targets: np.ndarray) -> None:
-        """Wrist velocities (E, 3) = vx, vy in the palm frame and yaw rate; finger targets (E, 4).
+    def set_command(
+        self, v_palm: np.ndarray, finger_targets: np.ndarray, env_ids: np.ndarray | None = None
+    ) -> None:
+        """Wrist velocities (k, 3) = vx, vy in the palm frame and yaw rate; finger targets (k, 4)
+        of environments `env_ids` (default: all); the others keep their commands.
 
         Finger targets are the spread angle and the three proximal angles (rad), clipped to the
-        joint ranges; a finger's motor drives its tendon to prox * (1 + COUPLING).
+        joint ranges; a finger's motor drives its tendon to prox * (1 + COUPLING). The motors'
+        setpoints move there over the next control period (`n_substeps`) in a straight line, no
+        faster than the hand's joint speeds, and then stay at the target (`step`).
         """
-        yaw = self.qpos[:, self.wrist_qadr[3]]
+        ids = np.arange(self.n_envs) if env_ids is None else np.asarray(env_ids, np.int64)
+        v_palm = np.asarray(v_palm, float)
+        finger_targets = np.asarray(finger_targets, float)
+        yaw = self.qpos[ids, self.wrist_qadr[3]]
         c, s = np.cos(yaw), np.sin(yaw)
         vx = c * v_palm[:, 0] - s * v_palm[:, 1]
         vy = s * v_palm[:, 0] + c * v_palm[:, 1]
-        ctrl = np.empty((self.n_envs, self.model.nu))
+        ctrl = np.zeros((len(ids), self.model.nu))
         vmax, wmax = hand.WRIST_VMAX, hand.WRIST_WMAX
         ctrl[:, self.act_wrist] = np.stack(
             [
                 np.clip(vx, -vmax, vmax),
                 np.clip(vy, -vmax, vmax),
-                self.vz,
+                self.vz[ids],
                 np.clip(v_palm[:, 2], -wmax, wmax),
             ],
             axis=1,
         )
         spread = np.clip(finger_targets[:, 0], *hand.SPREAD_RANGE)
         prox = np.clip(finger_targets[:, 1:4], *hand.PROX_RANGE)
-        ctrl[:, self.act_finger] = np.concatenate([spread[:, None], prox * (1 + hand.COUPLING)], 1)
-        self.ctrl[:] = ctrl
+        self.finger_target[ids] = np.concatenate([spread[:, None], prox * (1 + hand.COUPLING)], 1)
+        self._period_left[ids] = self.cfg.n_substeps
+        ctrl[:, self.act_finger] = self._setpoint_speed(ids, self.cfg.n_substeps)
+        self.ctrl[ids] = ctrl
+
+    def _setpoint_speed(self, ids: np.ndarray, n: int | np.ndarray) -> np.ndarray:
+        """Velocities (k, 4) that move the finger setpoints of `ids` to their targets in n
+        substeps, clipped to the hand's joint speeds."""
+        act = self.act[ids[:, None], self.finger_actadr[None]]
+        n = np.maximum(np.asarray(n, float), 1.0).reshape(-1, 1)
+        v = (self.finger_target[ids] - act) / (n * self.dt)
+        return np.clip(v, -self.finger_rate, self.finger_rate)
 
     # ------------------------------------------------------------------ stepping
     def step(self, nstep: int | None = None, env_ids: np.ndarray | None = None) -> None:
@@ -287,8 +313,10 @@ class GraspSim:
         sel = None if env_ids is None else ids
         while n > 0:
             rem = d.remaining[ids]
-            rem = rem[rem > 0]
+            # the chunk also ends where a control period's setpoint motion ends
+            rem = np.concatenate([rem[rem > 0], self._period_left[ids][self._period_left[ids] > 0]])
             chunk = int(min(n, rem.min())) if len(rem) else n
+            self._update_setpoints(ids, chunk)
             self._apply_object_forces()
             # the contact counters are read only after the call's last substep and feed nothing
             # back into the dynamics: the substeps before it skip them (same trajectory)
@@ -302,8 +330,17 @@ class GraspSim:
             if chunk > quiet:
                 self.batch.step(ids=sel, nstep=1)
             d.remaining[ids] = np.maximum(d.remaining[ids] - chunk, 0)
+            self._period_left[ids] = np.maximum(self._period_left[ids] - chunk, 0)
             d.force[ids[d.remaining[ids] == 0]] = 0.0
             n -= chunk
+
+    def _update_setpoints(self, ids: np.ndarray, chunk: int) -> None:
+        """Past its control period a command's setpoints go on to the target within the next
+        `chunk` substeps (at most the joint speed), then stay there: the velocity set by
+        `set_command` holds only inside the period."""
+        done = ids[self._period_left[ids] == 0]
+        if len(done):
+            self.ctrl[done[:, None], self.act_finger[None]] = self._setpoint_speed(done, chunk)
 
     def _apply_object_forces(self) -> None:
         """xfrc_applied of each active object: carried drive + timed force + shake force.
