@@ -15,7 +15,8 @@ Logs: runs/<name>/progress.csv and TensorBoard (every reward term separately, Fi
 periodic evaluation (lift success on the training objects only, never the unseen set) in
 eval.csv (with `eval_key_trials`, close-fingers recovery in eval_close_fingers.csv), a checkpoint
 every few minutes (checkpoint.pt, loaded with weights_only=True) and the best policy so far (by
-training-object lift success; `replaces_best`) in best/. Ctrl-C saves and exits cleanly.
+training-object lift success; `replaces_best`) in best/, every evaluated policy in
+policies/<steps>/. Ctrl-C (to the whole process group, workers included) saves and exits 0.
 """
 
 from __future__ import annotations
@@ -87,6 +88,8 @@ class TrainConfig:
     """env steps between evaluations through the trial runner"""
     eval_trials: int = 5
     """static trials per training object at each evaluation"""
+    final_eval: bool = True
+    """evaluate the policy at the end of the budget too (the last policy is a candidate)"""
     eval_key_trials: int = 0
     """close-fingers trials per training object at each evaluation (0: none), at indices
     from EVAL_KEY_FIRST_TRIAL (not the gate's 0-4); their recovered fraction breaks ties"""
@@ -279,6 +282,23 @@ def _extend_columns(path: Path, columns: list[str]) -> None:
     os.replace(tmp, path)
 
 
+def _record_run(run_dir: Path, commit: str, resume: bool, argv: list[str] | None) -> None:
+    """run.json: the command, commit and machine of each start of the run (a resume appends).
+    argv: the equivalent `grasp_train` arguments (default: this process's own)."""
+    from grasp_learning.machine import describe
+
+    path = run_dir / "run.json"
+    info = json.loads(path.read_text()) if resume and path.exists() else {}
+    start = {
+        "argv": ["grasp_train", *(sys.argv[1:] if argv is None else argv)],
+        "git_commit": commit,
+        "started": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+        **describe(),
+    }
+    info = {**start, "starts": [*info.get("starts", []), start]}
+    path.write_text(json.dumps(info, indent=2) + "\n")
+
+
 # ----------------------------------------------------------------------------- evaluation
 EVAL_KEY_FIRST_TRIAL = 100  # selection's close-fingers trials: indices apart from the gate's
 
@@ -332,8 +352,14 @@ def replaces_best(ev: dict, best: dict | None, max_lift: float, tolerance: float
 
 # ----------------------------------------------------------------------------- the loop
 def train(
-    cfg: TrainConfig, run_dir: Path, resume: bool = False, init_actor: Path | None = None
+    cfg: TrainConfig,
+    run_dir: Path,
+    resume: bool = False,
+    init_actor: Path | None = None,
+    argv: list[str] | None = None,
 ) -> dict:
+    """Train (or, with `resume`, go on training) in run_dir; argv: the `grasp_train` arguments
+    recorded in run.json for a caller that is not the CLI (the ablation study's jobs)."""
     from stable_baselines3.common.callbacks import BaseCallback
     from torch.utils.tensorboard import SummaryWriter
     from tqdm import tqdm
@@ -345,6 +371,7 @@ def train(
     commit = git_commit()  # the code this process loaded, not whatever HEAD is at an evaluation
     run_dir.mkdir(parents=True, exist_ok=True)
     old_env = _previous_env_config(run_dir / "config.json")
+    _record_run(run_dir, commit, resume, argv)
     (run_dir / "config.json").write_text(json.dumps(cfg.to_dict(), indent=2) + "\n")
     venv = make_venv(cfg)
     model = make_model(cfg, venv)
@@ -436,6 +463,50 @@ def train(
         "normalize": {"clip_obs": cfg.clip_obs, "epsilon": 1e-8},
     }
 
+    def run_evaluation(n: int) -> None:
+        """Evaluate the current policy (training objects only), log it and keep the best."""
+        t_eval = time.time()
+        state["last_eval"] = n
+        card = {
+            **card_base,
+            "total_steps": n,
+            "wall_s": state["wall_s"],
+            "git_commit": commit,
+        }
+        ev = evaluate(model, venv, cfg, run_dir / "last", card)
+        ev.update(steps=n, wall_s=state["wall_s"])
+        # every evaluated policy is kept (small), for learning-curve points measured afterwards
+        shutil.copytree(run_dir / "last", run_dir / "policies" / f"{n:09d}", dirs_exist_ok=True)
+        state["evals"].append(ev)
+        writer.add_scalar("eval/lift_success", ev["lift_success"], n)
+        with open(run_dir / "eval.csv", "a") as f:
+            f.write(
+                f"{n},{state['wall_s']:.1f},{ev['lift_success']:.3f},"
+                f"{json.dumps(ev['per_object'])}\n"
+            )
+        rec = ev.get("close_fingers_recovered")
+        if rec is not None:
+            writer.add_scalar("eval/close_fingers_recovered", rec, n)
+            with open(run_dir / "eval_close_fingers.csv", "a") as f:
+                f.write(f"{n},{state['wall_s']:.1f},{rec:.3f}\n")
+        if ev["lift_success"] >= 0.9 and state["first_90_s"] is None:
+            state["first_90_s"], state["first_90_steps"] = state["wall_s"], n
+        state["best_lift"] = max(state["best_lift"], ev["lift_success"])
+        if replaces_best(ev, state.get("best_eval"), state["best_lift"], cfg.select_tolerance):
+            state["best_eval"] = ev
+            if (run_dir / "best").exists():
+                shutil.rmtree(run_dir / "best")
+            shutil.copytree(run_dir / "last", run_dir / "best")
+            card_path = run_dir / "best" / "policy.json"
+            best = json.loads(card_path.read_text())
+            best["training_eval"] = ev
+            card_path.write_text(json.dumps(best, indent=2) + "\n")
+        tqdm.write(
+            f"eval @ {n}: lift {ev['lift_success']:.2f} {ev['per_object']}"
+            + ("" if rec is None else f"; close fingers recovered {rec:.2f}")
+        )
+        state["eval_s"] = state.get("eval_s", 0.0) + time.time() - t_eval
+
     class Monitor(BaseCallback):
         def _on_training_start(self) -> None:
             self.t0 = time.time() - state["wall_s"]
@@ -507,45 +578,7 @@ def train(
                 best="n/a" if best < 0 else f"{best:.2f}",
             )
             if n - state["last_eval"] >= cfg.eval_every:
-                state["last_eval"] = n
-                card = {
-                    **card_base,
-                    "total_steps": n,
-                    "wall_s": state["wall_s"],
-                    "git_commit": commit,
-                }
-                ev = evaluate(self.model, self.training_env, cfg, run_dir / "last", card)
-                ev.update(steps=n, wall_s=state["wall_s"])
-                state["evals"].append(ev)
-                writer.add_scalar("eval/lift_success", ev["lift_success"], n)
-                with open(run_dir / "eval.csv", "a") as f:
-                    f.write(
-                        f"{n},{state['wall_s']:.1f},{ev['lift_success']:.3f},"
-                        f"{json.dumps(ev['per_object'])}\n"
-                    )
-                rec = ev.get("close_fingers_recovered")
-                if rec is not None:
-                    writer.add_scalar("eval/close_fingers_recovered", rec, n)
-                    with open(run_dir / "eval_close_fingers.csv", "a") as f:
-                        f.write(f"{n},{state['wall_s']:.1f},{rec:.3f}\n")
-                if ev["lift_success"] >= 0.9 and state["first_90_s"] is None:
-                    state["first_90_s"], state["first_90_steps"] = state["wall_s"], n
-                state["best_lift"] = max(state["best_lift"], ev["lift_success"])
-                if replaces_best(
-                    ev, state.get("best_eval"), state["best_lift"], cfg.select_tolerance
-                ):
-                    state["best_eval"] = ev
-                    if (run_dir / "best").exists():
-                        shutil.rmtree(run_dir / "best")
-                    shutil.copytree(run_dir / "last", run_dir / "best")
-                    card_path = run_dir / "best" / "policy.json"
-                    best = json.loads(card_path.read_text())
-                    best["training_eval"] = ev
-                    card_path.write_text(json.dumps(best, indent=2) + "\n")
-                tqdm.write(
-                    f"eval @ {n}: lift {ev['lift_success']:.2f} {ev['per_object']}"
-                    + ("" if rec is None else f"; close fingers recovered {rec:.2f}")
-                )
+                run_evaluation(n)
             if time.time() - self.t_ckpt > 60 * cfg.checkpoint_minutes:
                 save_checkpoint(ckpt_path, self.model, self.training_env, state)
                 self.t_ckpt = time.time()
@@ -563,9 +596,13 @@ def train(
         apply_schedule()  # before SB3's first reset draws the first episodes
         remaining = cfg.total_timesteps - model.num_timesteps
         if remaining > 0:
+            monitor = Monitor()
             model.learn(
-                remaining, callback=Monitor(), reset_num_timesteps=not resume, progress_bar=False
+                remaining, callback=monitor, reset_num_timesteps=not resume, progress_bar=False
             )
+            if cfg.final_eval and not stop["now"] and state["last_eval"] < model.num_timesteps:
+                run_evaluation(model.num_timesteps)  # the final policy is a candidate too
+                state["wall_s"] = time.time() - monitor.t0
     finally:
         signal.signal(signal.SIGINT, old[0])
         signal.signal(signal.SIGTERM, old[1])
@@ -575,7 +612,9 @@ def train(
         venv.close()
     print(
         f"{'stopped' if stop['now'] else 'done'} at {model.num_timesteps} steps, "
-        f"{state['wall_s'] / 60:.1f} min; checkpoint {ckpt_path}"
+        f"{state['wall_s'] / 60:.1f} min (evaluations "
+        f"{100 * state.get('eval_s', 0.0) / max(state['wall_s'], 1e-9):.0f} %); "
+        f"checkpoint {ckpt_path}"
     )
     return {"model": model, "venv": venv, "state": state}
 
