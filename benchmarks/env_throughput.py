@@ -31,7 +31,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import platform
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -43,21 +42,10 @@ from parallel_env import rate as worker_rate  # benchmarks/parallel_env.py
 from grasp_learning import env as envmod
 from grasp_learning.config import default_config
 from grasp_learning.env import GraspVecEnv
+from grasp_learning.machine import cpu_model
 from grasp_policy_node.scripted import ScriptedPolicy
 
 STAGES = ("physics", "cast", "contacts", "perception", "reward", "reset")
-
-
-def cpu_model() -> str:
-    """The CPU's model name: runs on different machines of one kind differ by more than an hour's
-    drift (floating-point results too), so every run says which it was."""
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown"
 
 
 class StageTimer:

@@ -18,7 +18,7 @@ sim_node:
     real_time_factor: 5.0
     cloud_rate_hz: 25.0
     joint_state_rate_hz: 100.0
-    command_timeout_s: 0.5
+    command_timeout_s: 0.2
     full_frame_clouds: false
 
 perception_node:
@@ -33,6 +33,6 @@ policy_node:
     policy: learned              # grasp_launch --policy auto picks scripted when no model exists
     model_dir: models/ppo_grasp
     fallback_scripted: false
-    obs_timeout_s: 0.5
+    obs_timeout_s: 0.2
     # The scripted baseline uses BaselineParams' defaults (the baseline_search result);
     # override with scripted_threshold / scripted_torque.

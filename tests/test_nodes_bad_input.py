@@ -17,6 +17,8 @@ from grasp_msgs_py import contract, hand, obs_layout, qos, services
 from grasp_msgs_py import convert as cv
 from grasp_msgs_py.launcher import StackClient, start_node, stop_children
 
+pytestmark = pytest.mark.slow  # node processes (the fast tier: -m "not slow")
+
 REPO = Path(__file__).resolve().parents[1]
 PARAMS = REPO / "config" / "stack.yaml"
 DOMAINS = {"sim_node": 81, "perception_node": 82, "policy_node": 83}
@@ -257,10 +259,13 @@ def test_policy_bad_input_and_hold(stack) -> None:
     nan[3] = np.nan
     send(1.12, v=nan)
     wait_log(node, "non-finite values at indices [3]")
+    # a foreign layout (another publisher's) is counted but disables nothing (issue 17):
+    # every observation carries its own version
     layout.publish(String(data=json.dumps({"version": "grasp-obs-v9", "size": 12})))
     wait_log(node, "does not match the policy's")
+    start = len(cmds)
     send(1.16)
-    wait_log(node, "the published layout does not match")
+    cmd_at(1.16, start)
     since = len(node.tail)
     layout.publish(cv.layout_to_msg(obs_layout.describe()))
     wait_log(node, "matches the policy's", since=since)
@@ -278,7 +283,7 @@ def test_policy_bad_input_and_hold(stack) -> None:
     assert np.all(a[:3] == 0.0), a
     wait_log(node, "state -> holding")
     dropped = stats_of(client, "policy_node")["dropped"]
-    assert dropped.get("bad_observation", 0) >= 3 and dropped.get("layout_mismatch", 0) >= 1
+    assert dropped.get("bad_observation", 0) >= 3 and dropped.get("foreign_layout", 0) >= 1
     assert node.returncode is None
 
 

@@ -24,6 +24,8 @@ from grasp_msgs_py import convert as cv
 from grasp_msgs_py.launcher import StackClient, start_node, stop_children
 
 DOMAIN_ID = 77  # and 78 (full-frame clouds)
+pytestmark = pytest.mark.slow  # node processes (the fast tier: -m "not slow")
+
 REPO = Path(__file__).resolve().parents[1]
 PARAMS = REPO / "config" / "stack.yaml"
 START = {"x": 0.3, "y": 0.05, "yaw": 0.2}

@@ -15,6 +15,7 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from grasp_msgs_py import contract
@@ -35,7 +36,7 @@ EPISODE_S = 8.0  # the interaction's length in training and in the trial runner
 # The reactive scenario: a carried cube, pushed by the simulator once the hand is within 2 cm (the
 # trial runner's trigger, grasp_sim_node.reactive), so the same scenario every run; its seed and
 # push are the demo's, one that the scripted baseline and the shipped policy both recover from
-# (the rate over scenarios: scripts/stack_push_sweep.py, README Results).
+# (a scenario, not a rate: docs/results.md measures the stack over many).
 REACTIVE = DemoOptions()
 
 
@@ -78,6 +79,7 @@ def _log(children) -> str:
     return "\n".join(line for c in children for line in list(c.tail)[-15:])
 
 
+@pytest.mark.slow
 def test_grasps_the_cube_and_lifts_it(stack) -> None:
     client, children, alive, _ = stack
     # a placement both policies secure early (the learned one at 1.5 s). The earlier one (0.30,
@@ -102,6 +104,7 @@ def test_grasps_the_cube_and_lifts_it(stack) -> None:
     assert not ok and "already ran" in reason
 
 
+@pytest.mark.slow
 def test_push_mid_grasp_is_followed_by_a_secured_regrasp(stack) -> None:
     client, children, alive, _ = stack
     lines: list[str] = []
@@ -115,6 +118,7 @@ def test_push_mid_grasp_is_followed_by_a_secured_regrasp(stack) -> None:
     assert lift["recovery_time"] == pytest.approx(lift["secured_at"] - push["t"])
 
 
+@pytest.mark.slow
 def test_lockstep_step_service_and_stats(stack) -> None:
     client, children, alive, _ = stack
     # the stack runs on its own (lockstep on commands); /grasp/step adds a period on demand
@@ -141,6 +145,7 @@ def test_lockstep_step_service_and_stats(stack) -> None:
     assert client.stats["policy_node"]["commands"] > 0
 
 
+@pytest.mark.slow
 def test_inject_disturbance_example(stack) -> None:
     """The console-script example calls /grasp/disturb; a refused request exits 1."""
     client, children, alive, policy = stack
@@ -180,7 +185,9 @@ def test_inject_disturbance_example(stack) -> None:
         alive,
     )
     assert fired is not None, client.contact
-    assert fired["disturbance"]["distance"] >= 0.0, fired
+    # fired by its deadline (latest 0 s) wherever the hand was: the palm-frame push arrives in
+    # the world frame with its speed (how far the episode had run by then depends on the load)
+    assert np.linalg.norm(fired["disturbance"]["vector"]) == pytest.approx(0.3), fired
 
 
 def test_launch_file_matches_the_launcher() -> None:
@@ -202,6 +209,7 @@ def test_launch_file_matches_the_launcher() -> None:
     assert link.resolve() == PARAMS.resolve(), "the installed stack.yaml must be config/stack.yaml"
 
 
+@pytest.mark.slow
 def test_launcher_demo_end_to_end() -> None:
     """`grasp_launch --headless --scenario demo --policy scripted`, as the README runs it (at
     the parameter file's real-time cap): the three nodes, the push, a secured re-grasp after it,

@@ -54,6 +54,7 @@ def test_backoff_expert_overrides_the_first_steps_only_and_resets():
     np.testing.assert_array_equal(off(obs), 0.1)
 
 
+@pytest.mark.slow
 def test_fine_tune_fits_the_demonstrations_and_writes_a_loadable_model(tmp_path):
     cfg = load_env_config(None, read_card(SHIPPED))
     cfg.objects = ("cube",)

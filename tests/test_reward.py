@@ -99,7 +99,9 @@ def test_r3_coplanar_keypoints_do_not_crash():
     kp = cube_keypoints()
     kp[..., 2] = 0.0  # an open, flat hand
     t = reward.reward_terms(inputs(keypoints=kp))
-    assert 0.0 <= t["enclose"][0] <= 1.0
+    # a flat hand has no volume: it encloses nothing, not even the object points (z within
+    # +-1 cm) that lie inside its outline
+    assert t["enclose"][0] == 0.0
 
 
 def test_r4_contact_counts_only_touching_fingers_and_closing_torque():

@@ -18,6 +18,7 @@ SMOKE = ROOT / "configs" / "smoke.json"
 SHIPPED = ROOT / "models" / "ppo_grasp"
 
 
+@pytest.mark.slow
 def test_two_iterations_checkpoint_resume_export(tmp_path):
     run = tmp_path / "run"
     cfg = TrainConfig.from_file(SMOKE)
@@ -70,8 +71,21 @@ def test_two_iterations_checkpoint_resume_export(tmp_path):
         evaluate.main(["--policy", "scripted", "--objects", "cube", "--record"])
 
 
-def test_resume_on_another_task_restarts_selection_and_evaluates_the_base_objects(tmp_path):
+@pytest.mark.slow
+def test_resume_on_another_task_restarts_selection_and_evaluates_the_base_objects(
+    tmp_path, monkeypatch
+):
     """Resuming with scaled variants added: they train, only the base object is evaluated."""
+    from grasp_learning import trial
+
+    run_trials, calls = trial.run_trials, []
+
+    def spy(policy, spec, task, indices, **kw):
+        res = run_trials(policy, spec, task, indices, **kw)
+        calls.append((spec.name, task, list(indices), res))
+        return res
+
+    monkeypatch.setattr(trial, "run_trials", spy)
     run = tmp_path / "run"
     cfg = TrainConfig.from_file(SMOKE)
     out = train(cfg, run)
@@ -85,13 +99,17 @@ def test_resume_on_another_task_restarts_selection_and_evaluates_the_base_object
     out2 = train(cfg, run, resume=True)
     ev = out2["state"]["evals"][-1]
     assert ev["steps"] > 128 and list(ev["per_object"]) == ["cube"]
-    assert ev["close_fingers_recovered"] in (0.0, 1.0)
+    # the selection's recovery: the trial runner's summary of the base object's key trials only
+    name, task, indices, res = calls[-1]
+    assert (name, task, len(indices)) == ("cube", "close_fingers", 1)
+    assert ev["close_fingers_recovered"] == trial.summarize(res)["recovered_fraction"]
     row = (run / "eval_close_fingers.csv").read_text().splitlines()[-1].split(",")
     assert int(row[0]) == ev["steps"] and float(row[2]) == ev["close_fingers_recovered"]
     assert out2["state"]["best_lift"] == ev["lift_success"]  # selection started afresh
     assert json.loads((run / "best" / "policy.json").read_text())["training_eval"] == ev
 
 
+@pytest.mark.slow
 def test_init_actor_warm_starts_once_from_a_shipped_policy(tmp_path):
     """--init-actor: the shipped actor and observation statistics replace the checkpoint's (its
     critic stays); a later resume of the same run does not load them again."""
@@ -142,6 +160,7 @@ def test_init_actor_warm_starts_once_from_a_shipped_policy(tmp_path):
         train(cfg, tmp_path / "a", resume=True, init_actor=bad)
 
 
+@pytest.mark.slow
 def test_loading_refuses_a_layout_mismatch_and_corrupt_files(tmp_path):
     run = tmp_path / "run"
     train(TrainConfig.from_file(SMOKE), run)
@@ -175,7 +194,8 @@ def test_committed_policy_matches_the_current_layout():
     assert card["obs_layout"] == json.loads(json.dumps(obs_layout.describe()))
     for key in ("config", "total_steps", "wall_s", "git_commit", "evaluations"):
         assert key in card
-    # the gate's figures (scripts/evaluate_gate.sh): training objects and the unseen set
+    # the gate's figures (grasp_eval --record): training objects and the unseen set; each is the
+    # share of successes among the trial records committed under the command's --out
     evals = card["evaluations"].values()
     for objects in ("train", "test"):
         (ev,) = [
@@ -185,7 +205,12 @@ def test_committed_policy_matches_the_current_layout():
             and "--first-trial" not in e["command"]
         ]
         assert ev["overall"][0]["n"] == (40 if objects == "train" else 140)
-        assert 0.0 <= ev["overall"][0]["success_rate"] <= 1.0
+        out = json.loads((ROOT / ev["command"].split("--out ")[1].split()[0]).read_text())
+        records = out["results"]
+        assert len(records) == ev["overall"][0]["n"]
+        wins = sum(r["success"] for r in records)
+        assert ev["overall"][0]["success_rate"] == pytest.approx(wins / len(records))
+        assert out["overall"] == ev["overall"]
     policy = LearnedPolicy(SHIPPED)
     assert policy(np.zeros((1, obs_layout.SIZE))).shape == (1, 7)
     # the stack's simulator applies the action mapping the policy was trained with

@@ -86,7 +86,8 @@ def test_key_state_trials_have_a_failure_at_start():
     res = trial.run_trials(ScriptedPolicy(1), cube, "close_fingers", [0])[0]
     assert res.failure_at == 0.0
     s = trial.summarize([res])
-    assert s["n"] == 1 and 0.0 <= s["success_rate"] <= 1.0
+    assert s["n"] == 1 and s["success_rate"] == float(res.success)
+    assert s["recovered_fraction"] == float(res.recovery_time is not None)
     with pytest.raises(ValueError, match="unknown task"):
         trial.run_trials(ScriptedPolicy(1), cube, "juggle", [0])
 

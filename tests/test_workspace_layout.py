@@ -91,6 +91,7 @@ def _colcon(*args: str, tmp: Path) -> subprocess.CompletedProcess[str]:
     )
 
 
+@pytest.mark.slow
 def test_colcon_build_installs_executables(tmp_path: Path) -> None:
     # builds from the packaging files alone: the node modules need not exist (nothing is imported)
     listed = _colcon("list", "--base-paths", "src", tmp=tmp_path)

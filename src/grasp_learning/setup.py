@@ -39,8 +39,13 @@ setup(
         "console_scripts": [
             "grasp_train = grasp_learning.train:main",
             "grasp_eval = grasp_learning.evaluate:main",
+            "grasp_table = grasp_learning.table:main",
+            "grasp_report = grasp_learning.report:main",
             "grasp_plot = grasp_learning.plot:main",
             "baseline_search = grasp_learning.baseline_search:main",
+            "grasp_study = grasp_learning.study:main",
+            "grasp_gate = grasp_learning.gate:main",
+            "grasp_training_report = grasp_learning.training_report:main",
         ],
     },
 )

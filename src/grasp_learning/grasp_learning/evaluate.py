@@ -191,6 +191,13 @@ def parser() -> argparse.ArgumentParser:
         help="trial indices I .. I+trials-1 (seeds follow the index; 0-9 are the ones "
         "training's evaluation selects on)",
     )
+    ap.add_argument(
+        "--range",
+        choices=tuple(trial.RANGES),
+        help="the trials of one named index range of grasp_learning.trial (sets --first-trial "
+        "and --trials): "
+        + ", ".join(f"{k} {v.start}-{v.stop - 1}" for k, v in trial.RANGES.items()),
+    )
     ap.add_argument("--config", help="env config JSON (an experiment file's env section)")
     ap.add_argument("--out", help="results JSON")
     ap.add_argument(
@@ -205,6 +212,11 @@ def parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     ap = parser()
     args = ap.parse_args(argv)
+    if args.range is not None:
+        if "--first-trial" in (argv if argv is not None else sys.argv[1:]):
+            ap.error("--range sets the trial indices: drop --first-trial")
+        r = trial.RANGES[args.range]
+        args.first_trial, args.trials = r.start, len(r)
     if args.trials < 1:
         ap.error(f"--trials must be >= 1, got {args.trials}")
     if args.first_trial < 0:

@@ -19,13 +19,22 @@ Definitions:
   open: then the whole rest of the interaction); `outer_contact` also records any outer contact
   during the whole interaction (re-grasps brush the object with a finger's side, as static
   grasps do).
+- ground travel: the path length of the object's centre of mass in the ground plane (x, y),
+  summed over control steps, from the first hand-object contact to the end of the interaction
+  (the start of the lift); None if the hand never touched the object. A grasp that drags its
+  object along passes the lift test but travels far (r5's gentle grasp travels little). In the
+  reactive task it includes the push's slide when the push comes after the first contact.
 A self-collision or hand-ground contact ends a trial's interaction early (as in training):
 that simulation then holds its last command until the batch's lift starts.
+
+Trial indices are split once, by use (`RANGES`): every command draws its trials from its own
+range, so no figure is selected on the trials that report it.
 """
 
 from __future__ import annotations
 
 import zlib
+from collections.abc import Callable
 from dataclasses import asdict, dataclass
 from typing import Protocol
 
@@ -43,6 +52,24 @@ TASKS = ("static", "slide", "carried", "reactive", "close_fingers", "shallow_gra
 NOISE_SIGMA = 0.01  # m, Eq. 7
 REOPENED_ANGLE = 0.5  # rad: every proximal joint below it, the hand has reopened (29 deg)
 _PROX = [hand.FINGER_JOINTS.index(f"{f}_prox") for f in hand.FINGERS]
+
+# Trial index ranges, one definition for every command (seeds follow the index).
+SELECTION_STATIC = range(0, 10)  # model selection during training: static, training objects
+SELECTION_KEY_STATES = range(100, 105)  # model selection: key initial states, training objects
+GATE_TRAIN = range(10, 20)  # the training gate on the training objects
+GATE_UNSEEN = range(20, 30)  # the training gate on the unseen objects
+TABLE = range(30, 40)  # the evaluation report (Table I, `grasp_table`)
+ABLATION = range(40, 50)  # the ablation study (Table II)
+CURVE = range(50, 60)  # learning-curve points measured after training
+RANGES: dict[str, range] = {
+    "selection_static": SELECTION_STATIC,
+    "selection_key_states": SELECTION_KEY_STATES,
+    "gate_train": GATE_TRAIN,
+    "gate_unseen": GATE_UNSEEN,
+    "table": TABLE,
+    "ablation": ABLATION,
+    "curve": CURVE,
+}
 
 
 class Policy(Protocol):
@@ -74,9 +101,16 @@ class TrialResult:
     reopen_outer_contact: bool | None  # one while reopening (None: no failure event)
     ended_early: str | None  # "self_collision" or "ground" when the interaction ended early
     interaction_s: float
+    first_contact_at: float | None = None  # s: the first hand-object contact (None: never)
+    ground_travel: float | None = None  # m: see the module's definitions (None: no contact)
 
     def as_dict(self) -> dict:
         return asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: dict) -> TrialResult:
+        """A stored result (`as_dict`); results stored before the newer fields get None."""
+        return cls(**{k: v for k, v in d.items() if k in cls.__dataclass_fields__})
 
 
 class GraspTracker:
@@ -154,8 +188,13 @@ def run_trials(
     noise: bool = False,
     test: str = "lift",
     config: EnvConfig | None = None,
+    on_step: Callable[[int, GraspVecEnv, np.ndarray], None] | None = None,
+    on_end: Callable[[GraspVecEnv], None] | None = None,
 ) -> list[TrialResult]:
-    """Run trials `indices` of one object and task, batched; returns one result each."""
+    """Run trials `indices` of one object and task, batched; returns one result each.
+
+    on_step(k, env, action) is called after control step k of the interaction and on_end(env)
+    after the lift test (figures record or render there; they change nothing)."""
     if task not in TASKS:
         raise ValueError(f"unknown task {task!r}; known: {', '.join(TASKS)}")
     if test not in ("lift", "shake"):
@@ -182,12 +221,20 @@ def run_trials(
     pushed = np.zeros(n, bool)
     push_rng = [np.random.default_rng([s, 1]) for s in seeds]
     held_action = np.zeros((n, 7))
+    first_contact = np.full(n, np.nan)
+    travel = np.zeros(n)
+    xy_prev = env.sim.object_com()[:, :2]
     for k in range(cfg.max_steps):
         act = np.asarray(policy(obs), dtype=float)
         act[~active] = held_action[~active]
         held_action[active] = act[active]
         obs, _, term, _, _, c = env.advance(act)
         t = (k + 1) * dt
+        xy = env.sim.object_com()[:, :2]
+        moved = active & np.isfinite(first_contact)  # in contact since an earlier step
+        travel[moved] += np.linalg.norm(xy - xy_prev, axis=1)[moved]
+        xy_prev = xy
+        first_contact[active & (c.geom_counts.sum(1) > 0) & np.isnan(first_contact)] = t
         ok = secured_contacts(c.inner_parts) & (relative_speed(env.sim) < SECURE_SPEED) & active
         track.update(t, ok, c.outer & active, env.sim.finger_q()[:, _PROX])
         if task == "reactive" and (~pushed & active).any():
@@ -198,9 +245,13 @@ def run_trials(
             active[e] = False
             ended[e] = "self_collision" if c.self_collision[e] else "ground"
             interaction[e] = t
+        if on_step is not None:
+            on_step(k, env, act)
         if not active.any():
             break
     res = lift.lift_test(env.sim, shake=(test == "shake"), rng=np.random.default_rng(seeds[0]))
+    if on_end is not None:
+        on_end(env)
     out = []
     for e, (i, s, r) in enumerate(zip(indices, seeds, res, strict=True)):
         fa = None if np.isnan(track.failure_at[e]) else float(track.failure_at[e])
@@ -225,6 +276,8 @@ def run_trials(
                 reopen_outer_contact=None if fa is None else bool(track.reopen_outer[e]),
                 ended_early=ended[e],
                 interaction_s=float(interaction[e]),
+                first_contact_at=None if np.isnan(first_contact[e]) else float(first_contact[e]),
+                ground_travel=None if np.isnan(first_contact[e]) else float(travel[e]),
             )
         )
     return out
@@ -238,6 +291,7 @@ def summarize(results: list[TrialResult]) -> dict:
     succ = [r.success for r in results]
     rec = [r.recovery_time for r in results if r.recovery_time is not None]
     with_failure = [r for r in results if r.failure_at is not None]
+    travel = [r.ground_travel for r in results if r.ground_travel is not None]
     return {
         "n": n,
         "success_rate": float(np.mean(succ)),
@@ -259,4 +313,5 @@ def summarize(results: list[TrialResult]) -> dict:
             else None
         ),
         "outer_contact_fraction": float(np.mean([r.outer_contact for r in results])),
+        "ground_travel_median": float(np.median(travel)) if travel else None,
     }

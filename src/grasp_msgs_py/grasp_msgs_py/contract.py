@@ -16,7 +16,12 @@ tell which observation a command answers (exact equality of the stamps, see
 
 Message types (why: see `convert`):
 - command: sensor_msgs/JointState, name = COMMAND_NAMES, position = normalised action in
-  [-1, 1]; header.stamp = the answered cloud's stamp.
+  [-1, 1]; header.stamp = the answered cloud's stamp; header.frame_id empty, or HOLD_FRAME for
+  a hold that answers no cloud.
+
+Names: the constants are the names in the root namespace; the nodes create every topic and
+service relative (nodekit.relative), so a stack started in /robot1 uses /robot1/grasp/... and
+/robot1/joint_states. Time: see time_rule (the rule every node follows).
 - observation: sensor_msgs/JointState, position = the observation vector, header.stamp = the
   cloud's stamp, header.frame_id = the layout version (obs_layout.VERSION); the layout (JSON
   of obs_layout.describe() plus entry names) comes once, latched, on /grasp/observation_layout
@@ -92,6 +97,10 @@ MARKER_FRAME = WORLD_FRAME
 JOINT_NAMES = hand.ALL_JOINTS  # order of /joint_states
 COMMAND_NAMES = actions.ACTION_NAMES  # order of /grasp/command (the policy action)
 COMMAND_LIMIT = 1.0  # command positions are normalised actions in [-1, 1]
+# header.frame_id of the policy's hold commands (wrist stopped, fingers held, stamped with the
+# clock while no observation comes): they answer no cloud, so a lockstep simulator never
+# advances on them and the watchdog, not the hold, decides how long the wrist stays still
+HOLD_FRAME = "hold"
 
 # --- rates (Hz) ------------------------------------------------------------------------------
 CLOUD_RATE_HZ = 25.0  # depth cameras; one cloud per policy step

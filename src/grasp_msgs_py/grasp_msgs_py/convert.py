@@ -48,6 +48,14 @@ StampLike = Time | float  # also anything with .to_msg() -> Time, e.g. rclpy.tim
 # --- time ------------------------------------------------------------------------------------
 _NS = 1_000_000_000
 
+# --- value bounds (checked after the cast to the type the consumer computes in) --------------
+# Finite is not enough: a float64 of 1e39 becomes inf as float32, and a float32 of 1e30 overflows
+# when squared (distances, norms). Cloud coordinates beyond 10 km and observation entries beyond
+# 1e6 are nothing this hand ever sees; both bounds leave squares and sums of squares far inside
+# float32.
+MAX_CLOUD_COORD = 1.0e4  # m
+MAX_OBS_ABS = 1.0e6
+
 
 def stamp_from_seconds(t: float) -> Time:
     """builtin_interfaces/Time from seconds (>= 0), nanoseconds rounded to nearest."""
@@ -220,12 +228,15 @@ def cloud_points(msg: PointCloud2, names: Sequence[str]) -> np.ndarray:
     return pts.reshape(-1)  # a view when rows are unpadded, else one copy
 
 
-def msg_to_cloud(msg: PointCloud2, skip_nans: bool = True) -> tuple[np.ndarray, np.ndarray | None]:
+def msg_to_cloud(
+    msg: PointCloud2, skip_nans: bool = True, max_abs: float | None = None
+) -> tuple[np.ndarray, np.ndarray | None]:
     """(xyz float64 (N, 3), rgb uint8 (N, 3) or None) from any PointCloud2 with x, y, z.
 
     Handles any field order and offsets, padding, either endianness and organised clouds
     (flattened row-major). Non-finite points are dropped unless skip_nans is False. rgb is read
-    from an 'rgb' or 'rgba' field (PCL packed) and is None when the cloud has neither.
+    from an 'rgb' or 'rgba' field (PCL packed) and is None when the cloud has neither. With
+    `max_abs` (e.g. MAX_CLOUD_COORD) a cloud with a finite coordinate beyond it is refused.
     """
     names = [f.name for f in msg.fields]
     missing = [n for n in "xyz" if n not in names]
@@ -249,6 +260,15 @@ def msg_to_cloud(msg: PointCloud2, skip_nans: bool = True) -> tuple[np.ndarray, 
         keep = np.isfinite(xyz[:, 0] + xyz[:, 1] + xyz[:, 2])  # faster than .all(axis=1)
         xyz = np.compress(keep, xyz, axis=0)
         rgb = np.compress(keep, rgb, axis=0) if rgb is not None else None
+    if max_abs is not None:
+        with np.errstate(invalid="ignore"):
+            far = np.abs(xyz) > max_abs  # NaN compares False: organised clouds keep them
+        if far.any():
+            n = int(far.any(axis=1).sum())
+            raise ValueError(
+                f"PointCloud2 has {n} point(s) beyond +-{max_abs:g} m (e.g. "
+                f"{float(xyz[far][0]):g}): out of range for float32 geometry"
+            )
     return xyz, rgb
 
 
@@ -367,7 +387,15 @@ def msg_to_obs(
     if not np.isfinite(vec).all():
         bad = np.flatnonzero(~np.isfinite(vec)).tolist()
         raise ValueError(f"observation has non-finite values at indices {bad}")
-    return vec.astype(np.float32), _as_time(msg.header.stamp), version
+    with np.errstate(over="ignore"):  # checked after the cast: 1e39 is finite only as float64
+        out = vec.astype(np.float32)
+    far = ~(np.abs(out) <= MAX_OBS_ABS)
+    if far.any():
+        bad = np.flatnonzero(far).tolist()
+        raise ValueError(
+            f"observation has values beyond +-{MAX_OBS_ABS:g} (float32 overflow) at indices {bad}"
+        )
+    return out, _as_time(msg.header.stamp), version
 
 
 def layout_to_msg(layout: Mapping[str, Any], names: Sequence[str] | None = None) -> String:

@@ -152,6 +152,44 @@ class Child:
         self._reader.join(timeout=timeout)
 
 
+def namespace_args(namespace: str | None) -> list[str]:
+    """--ros-args remappings that start a node in `namespace` (e.g. "/robot1"): its relative
+    topics and services move there, and so does /clock (rclpy's TimeSource subscribes to the
+    absolute "/clock", so two simulators' clocks must be remapped apart)."""
+    ns = normalize_namespace(namespace)
+    if not ns:
+        return []
+    return ["-r", f"__ns:={ns}", "-r", f"/clock:={ns}/clock"]
+
+
+def namespaced_params_file(params_file: Path, namespace: str | None) -> Path:
+    """`params_file` with its node keys (`sim_node:`) made fully qualified for `namespace`
+    (`/robot1/sim_node:`): a plain key matches the node in the root namespace only. The copy is
+    written next to the system's temporary files; the root namespace gets the file itself."""
+    import tempfile
+
+    import yaml
+
+    ns = normalize_namespace(namespace)
+    if not ns:
+        return params_file
+    doc = yaml.safe_load(Path(params_file).read_text()) or {}
+    out = {(k if str(k).startswith("/") else f"{ns}/{k}"): v for k, v in doc.items()}
+    tag = ns.strip("/").replace("/", "_")
+    fd, path = tempfile.mkstemp(prefix=f"grasp_params_{tag}_", suffix=".yaml")
+    with os.fdopen(fd, "w") as f:
+        yaml.safe_dump(out, f)
+    return Path(path)
+
+
+def normalize_namespace(namespace: str | None) -> str:
+    """ "" for the root namespace, else "/name" without a trailing slash."""
+    ns = (namespace or "").strip().rstrip("/")
+    if ns and not ns.startswith("/"):
+        ns = "/" + ns
+    return ns
+
+
 def start_node(
     executable: str,
     domain_id: int,
@@ -160,17 +198,19 @@ def start_node(
     echo: Callable[[str], None] | None = None,
     cwd: Path | None = None,
     keep: int | None = 40,
+    namespace: str | None = None,
 ) -> Child:
     """One of NODES as a child process on `domain_id` (localhost only), with the parameter
-    file and `NAME:=VALUE` overrides; its output goes to `echo` (default: dropped) and is kept
-    in `Child.tail`."""
+    file and `NAME:=VALUE` overrides, in `namespace` (default: the root); its output goes to
+    `echo` (default: dropped) and is kept in `Child.tail`."""
     package = {exe: pkg for _, pkg, exe in NODES}[executable]
     label = {exe: lab for lab, _, exe in NODES}[executable]
     cmd = [find_executable(package, executable), "--ros-args"]
     if params_file is not None:
-        cmd += ["--params-file", str(params_file)]
+        cmd += ["--params-file", str(namespaced_params_file(params_file, namespace))]
     for kv in overrides:
         cmd += ["-p", kv]
+    cmd += namespace_args(namespace)
     env = contract.ros_env(domain_id)
     env["RCUTILS_COLORIZED_OUTPUT"] = "0"
     env["RCUTILS_LOGGING_BUFFERED_STREAM"] = "1"
@@ -214,6 +254,7 @@ class StackClient:
 
     domain_id: int | None = None
     name: str = "grasp_launch"
+    namespace: str = ""  # the stack's namespace ("" = the root), e.g. "/robot1"
     contact: dict | None = None
     info: dict | None = None
     events: list[Event] = field(default_factory=list)
@@ -231,31 +272,43 @@ class StackClient:
 
         self._lock = threading.Lock()
         self._touched = False
+        self.namespace = normalize_namespace(self.namespace)
         self.context = Context()
         rclpy.init(
             context=self.context,
             domain_id=self.domain_id,
             signal_handler_options=rclpy.signals.SignalHandlerOptions.NO,
         )
-        self.node = rclpy.create_node(self.name, context=self.context)
+        self.node = rclpy.create_node(
+            self.name, namespace=self.namespace or None, context=self.context
+        )
+        r = self.topic
         self._clients = {
-            contract.SRV_RESET: self.node.create_client(SetParameters, contract.SRV_RESET),
-            contract.SRV_DISTURB: self.node.create_client(SetParameters, contract.SRV_DISTURB),
-            contract.SRV_LIFT_TEST: self.node.create_client(SetParameters, contract.SRV_LIFT_TEST),
-            contract.SRV_STEP: self.node.create_client(Trigger, contract.SRV_STEP),
+            contract.SRV_RESET: self.node.create_client(SetParameters, r(contract.SRV_RESET)),
+            contract.SRV_DISTURB: self.node.create_client(SetParameters, r(contract.SRV_DISTURB)),
+            contract.SRV_LIFT_TEST: self.node.create_client(
+                SetParameters, r(contract.SRV_LIFT_TEST)
+            ),
+            contract.SRV_STEP: self.node.create_client(Trigger, r(contract.SRV_STEP)),
         }
         self.node.create_subscription(
-            String, services.CONTACT_STATE, self._on_contact, qos.STATE_QOS
+            String, r(services.CONTACT_STATE), self._on_contact, qos.STATE_QOS
         )
-        self.node.create_subscription(String, services.OBJECT_INFO, self._on_info, qos.LATCHED_QOS)
+        self.node.create_subscription(
+            String, r(services.OBJECT_INFO), self._on_info, qos.LATCHED_SUB_QOS
+        )
         for _, _, exe in NODES:
             self.node.create_subscription(
-                String, f"/{exe}/stats", lambda m, n=exe: self._on_stats(n, m), qos.STATE_QOS
+                String, r(f"/{exe}/stats"), lambda m, n=exe: self._on_stats(n, m), qos.STATE_QOS
             )
         self._executor = SingleThreadedExecutor(context=self.context)
         self._executor.add_node(self.node)
         self._thread = threading.Thread(target=self._spin, name="stack-client", daemon=True)
         self._thread.start()
+
+    def topic(self, name: str) -> str:
+        """The contract's (root namespace) name in this client's stack namespace."""
+        return name if name == "/clock" or not self.namespace else self.namespace + name
 
     def _spin(self) -> None:
         from rclpy.executors import ExternalShutdownException
@@ -336,14 +389,17 @@ class StackClient:
         }
         deadline = time.monotonic() + timeout
         while True:
-            names = set(n.get_node_names())
+            names = {
+                nm for nm, ns in n.get_node_names_and_namespaces() if ns == (self.namespace or "/")
+            }
             missing = [exe for exe in nodes if exe not in names]
             if "sim_node" in nodes:
                 missing += [s for s, c in self._clients.items() if not c.service_is_ready()]
             for topic, (pub, sub) in links.items():
                 if pub in nodes and sub in nodes:
-                    pubs = {i.node_name for i in n.get_publishers_info_by_topic(topic)}
-                    subs = {i.node_name for i in n.get_subscriptions_info_by_topic(topic)}
+                    t = self.topic(topic)
+                    pubs = {i.node_name for i in n.get_publishers_info_by_topic(t)}
+                    subs = {i.node_name for i in n.get_subscriptions_info_by_topic(t)}
                     if pub not in pubs or sub not in subs:
                         missing.append(f"{topic} ({pub} -> {sub})")
             if not missing:
@@ -638,6 +694,12 @@ def build_parser() -> argparse.ArgumentParser:
         default=None,
         help="ROS_DOMAIN_ID of the stack (default: $ROS_DOMAIN_ID or 0)",
     )
+    ap.add_argument(
+        "--namespace",
+        default="",
+        help="run the stack in this namespace (e.g. /robot1): its topics, services and /clock "
+        "move there, so two stacks run side by side on one domain",
+    )
     ap.add_argument("--object", default="cube")
     ap.add_argument("--motion", choices=("carried", "slide"), default="carried")
     ap.add_argument("--seed", type=int, default=DemoOptions.seed)
@@ -760,10 +822,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     rc = EXIT_OK
     try:
         say(f"ROS domain {domain} (localhost), parameters {params}, policy {policy}")
+        node_params = namespaced_params_file(params, args.namespace)
         for label, pkg, exe in NODES:
-            cmd = [find_executable(pkg, exe), "--ros-args", "--params-file", str(params)]
+            cmd = [find_executable(pkg, exe), "--ros-args", "--params-file", str(node_params)]
             for kv in node_args[exe]:
                 cmd += ["-p", kv]
+            cmd += namespace_args(args.namespace)
             children.append(Child(label, cmd, env, cwd, echo(label)))
         if not args.headless:
             rviz = shutil.which("rviz2")
@@ -781,7 +845,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                     )
 
         contract.apply_ros_env(domain)
-        client = StackClient(domain_id=domain)
+        client = StackClient(domain_id=domain, namespace=args.namespace)
         client.wait_ready(args.start_timeout, alive)
         say("stack up: " + ", ".join(f"{c.label} (pid {c.proc.pid})" for c in children))
         if args.scenario == "demo":

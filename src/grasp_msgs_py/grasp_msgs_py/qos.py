@@ -41,6 +41,16 @@ LATCHED_QOS = QoSProfile(
     durability=DurabilityPolicy.TRANSIENT_LOCAL,
 )
 
+# Subscriptions to latched topics: several publishers' latched messages (a restarted node's,
+# a second publisher's) can arrive together when a subscriber joins; with depth 1 the reader
+# would keep only one of them, so subscribers keep 10 (compatible with LATCHED_QOS writers).
+LATCHED_SUB_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=10,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.TRANSIENT_LOCAL,
+)
+
 # Joint states, poses, camera info, markers: reliable publishers are compatible with the
 # default (reliable) subscriptions of robot_state_publisher and RViz and with best-effort ones.
 STATE_QOS = QoSProfile(

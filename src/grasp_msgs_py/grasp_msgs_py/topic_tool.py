@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import math
 import sys
 import time
 from collections import deque
@@ -27,7 +28,7 @@ from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.validate_full_topic_name import validate_full_topic_name
 
-from grasp_msgs_py import qos
+from grasp_msgs_py import contract, qos
 
 MAX_INLINE = 16  # longer arrays are summarised as length/min/max
 CLOUD_POINTS_SHOWN = 5
@@ -198,10 +199,24 @@ def format_message(msg: Any, field: str | None = None, limit: int = MAX_INLINE) 
 
 
 # --- commands --------------------------------------------------------------------------------
+LIST_SETTLE_S = 1.0  # list: the topic set must stay unchanged this long (discovery is gradual)
+
+
 def cmd_list(node: Node, executor: SingleThreadedExecutor, args: argparse.Namespace) -> int:
-    deadline = time.monotonic() + args.wait
-    while time.monotonic() < deadline:  # discovery needs a moment; just listen
+    start = time.monotonic()
+    deadline = start + args.wait
+    seen: set[str] = set()
+    changed = start
+    while time.monotonic() < deadline:  # discovery needs a moment; listen until it settles
         executor.spin_once(timeout_sec=0.05)
+        now = set(n for n, _ in node.get_topic_names_and_types())
+        if now != seen:
+            seen, changed = now, time.monotonic()
+        elif (
+            time.monotonic() - changed >= LIST_SETTLE_S
+            and len(node.get_node_names_and_namespaces()) > 1  # another node is known
+        ):
+            break
     for name, types in sorted(node.get_topic_names_and_types()):
         print(f"{name} [{', '.join(types)}]" if args.show_types else name)
     return 0
@@ -256,8 +271,22 @@ def hz_stats(arrivals: Sequence[float]) -> tuple[float, float, float, float]:
 
 
 def cmd_hz(node: Node, executor: SingleThreadedExecutor, args: argparse.Namespace) -> int:
+    from rosgraph_msgs.msg import Clock
+
     arrivals: deque[float] = deque(maxlen=args.window + 1)
-    _subscribe(node, executor, args, lambda _raw: arrivals.append(time.monotonic()), raw=True)
+    sim: deque[float] = deque(maxlen=args.window + 1)  # /clock at each arrival, if any
+    clock: list[float] = []
+
+    def on_clock(msg: Any) -> None:
+        clock[:] = [msg.clock.sec + msg.clock.nanosec * 1e-9]
+
+    node.create_subscription(Clock, contract.CLOCK, on_clock, qos.CLOCK_QOS)
+
+    def on_msg(_raw: Any) -> None:
+        arrivals.append(time.monotonic())
+        sim.append(clock[0] if clock else math.nan)
+
+    _subscribe(node, executor, args, on_msg, raw=True)
 
     def report() -> bool:
         if len(arrivals) < 2:
@@ -265,10 +294,17 @@ def cmd_hz(node: Node, executor: SingleThreadedExecutor, args: argparse.Namespac
             return False
         rate, lo, hi, std = hz_stats(arrivals)
         print(
-            f"average rate: {rate:.3f}\n\tmin: {lo:.3f}s max: {hi:.3f}s "
+            f"average rate: {rate:.3f} (per wall-clock second)\n\tmin: {lo:.3f}s max: {hi:.3f}s "
             f"std dev: {std:.5f}s window: {len(arrivals) - 1}",
             flush=True,
         )
+        span = sim[-1] - sim[0]
+        if math.isfinite(span) and span > 0:  # a simulator's /clock runs: lockstep may be fast
+            print(
+                f"\tper simulated second: {(len(sim) - 1) / span:.3f} (/clock ran "
+                f"{span / (arrivals[-1] - arrivals[0]):.2f}x real time)",
+                flush=True,
+            )
         return True
 
     start = time.monotonic()
@@ -288,7 +324,13 @@ def _parser() -> argparse.ArgumentParser:
 
     ls = sub.add_parser("list", help="topic names (and types)")
     ls.add_argument("-t", "--show-types", action="store_true", help="also print the types")
-    ls.add_argument("--wait", type=float, default=2.0, help="discovery time (s), default 2")
+    ls.add_argument(
+        "--wait",
+        type=float,
+        default=5.0,
+        help="longest discovery time (s, default 5); it ends earlier once the topic set has "
+        f"not changed for {LIST_SETTLE_S:g} s",
+    )
 
     def topic_args(sp: argparse.ArgumentParser) -> None:
         sp.add_argument("topic")

@@ -9,5 +9,6 @@ perception_node:
     tau_cutoff_hz: 10.0
     color_tol: 8                 # segmentation: max per-channel difference to the object colour
     publish_debug: true          # 32-point cloud + key-point markers (only while subscribed)
+    stamp_tolerance_s: 0.2       # time rule: stamps further ahead of/behind /clock are dropped
     stats_period_s: 2.0
     log_throttle_s: 2.0

@@ -5,7 +5,8 @@ policy_node:
     policy: learned              # learned (model_dir) | scripted (the baseline)
     model_dir: models/ppo_grasp  # relative to the working directory
     fallback_scripted: false     # a missing/broken model is fatal (exit 1) unless this is true
-    obs_timeout_s: 0.5           # no observation for this long -> hold still
+    obs_timeout_s: 0.2           # no observation for this long (sim s) -> hold still
+    stamp_tolerance_s: 0.2       # time rule: stamps further ahead of/behind /clock are dropped
     hold_rate_hz: 25.0
     action_cutoff_hz: 2.76       # the action filter of training (alpha 0.5 at 25 Hz)
     action_rate_hz: 25.0

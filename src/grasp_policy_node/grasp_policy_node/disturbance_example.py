@@ -73,12 +73,29 @@ def build_request(
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="inject_disturbance", description=__doc__.split("\n\n")[0])
-    ap.add_argument("kind", choices=services.DISTURB_KINDS)
-    ap.add_argument("x", type=float)
-    ap.add_argument("y", type=float)
-    ap.add_argument("z", type=float)
-    ap.add_argument("--duration", type=float, default=None, help="s (force: required)")
-    ap.add_argument("--quat", type=float, nargs=4, default=None, metavar=("W", "X", "Y", "Z"))
+    ap.add_argument(
+        "kind",
+        choices=services.DISTURB_KINDS,
+        help="push: x y z is a velocity change (m/s); force: a force (N) for --duration; "
+        "teleport: the object's position (m, world frame)",
+    )
+    ap.add_argument("x", type=float, help="m/s (push), N (force) or m (teleport)")
+    ap.add_argument("y", type=float, help="m/s (push), N (force) or m (teleport)")
+    ap.add_argument("z", type=float, help="m/s (push), N (force) or m (teleport)")
+    ap.add_argument(
+        "--duration",
+        type=float,
+        default=None,
+        help="s: how long a force acts (force: required); push: spread over this long",
+    )
+    ap.add_argument(
+        "--quat",
+        type=float,
+        nargs=4,
+        default=None,
+        metavar=("W", "X", "Y", "Z"),
+        help="teleport: orientation quaternion (normalised), world frame",
+    )
     ap.add_argument(
         "--frame",
         choices=services.FRAMES,

@@ -7,7 +7,9 @@ Subscribes:
 Publishes:
   /grasp/command             sensor_msgs/JointState, contract.COMMAND_NAMES, normalised
                              actions in [-1, 1], stamped with the observation's (= cloud's) stamp
+                             (hold commands: frame_id contract.HOLD_FRAME)
   ~/stats                    std_msgs/String JSON of the counters, every stats_period_s
+  /diagnostics               diagnostic_msgs/DiagnosticArray, with the stats
 
 Parameters select the policy ("learned": grasp_policy_node.policy.load_policy(model_dir);
 "scripted": the baseline). A learned model that is missing or fails to load is a fatal error
@@ -17,11 +19,18 @@ the object info's reset stamp) the policy and filter restart, the filter at the 
 filter_start (the finger pose a key initial state holds). When no observation arrived for
 obs_timeout_s of ROS time (sim time under use_sim_time), the node holds still: it publishes,
 at hold_rate_hz, zero wrist velocities and the last finger targets, stamped with the current
-time (they answer no cloud). A clock jump (over 10 hold periods at once, e.g. the simulator's
-atomic lift test) restarts that timeout instead of counting as a stall. An observation of
-another layout version, or a malformed one, is logged (throttled), dropped and counted; a
-repeated observation (same stamp, a lockstep simulator re-publishing its frame) gets the same
-command again.
+time and marked frame_id "hold" (they answer no cloud, so a lockstep simulator never advances
+on them). A forward clock jump (e.g. the simulator's atomic lift test) restarts that timeout
+instead of counting as a stall; no timeout is measured before /clock runs.
+
+The time rule (grasp_msgs_py.time_rule, docs/ros_interface.md): observations and episode starts
+stamped more than stamp_tolerance_s ahead of or behind the clock are dropped and counted; older
+than the newest one answered: dropped (late); the clock jumping back (a restarted simulator)
+starts a new timeline. A foreign observation layout is counted and disables nothing (every
+observation is checked by its own version). An observation of another layout version, or a
+malformed or out-of-float32-range one, is logged (throttled), dropped and counted; a repeated
+observation (same stamp, a lockstep simulator re-publishing its frame) gets the same command
+again. Topic names are relative (namespaces).
 """
 
 from __future__ import annotations
@@ -40,8 +49,9 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
-from grasp_msgs_py import actions, contract, obs_layout, qos, services, stopping
+from grasp_msgs_py import actions, contract, nodekit, obs_layout, qos, services, stopping, time_rule
 from grasp_msgs_py import convert as cv
+from grasp_msgs_py.nodekit import relative
 from grasp_policy_node.action_filter import DEFAULT_CUTOFF_HZ, ActionFilter
 
 POLICIES = ("learned", "scripted")
@@ -71,7 +81,12 @@ def make_policy(
         from grasp_policy_node.policy import PolicyLoadError, action_mismatches, load_policy
 
         try:
-            pol = load_policy(model_dir)
+            try:
+                pol = load_policy(model_dir)
+            except PolicyLoadError:
+                raise
+            except Exception as e:  # noqa: BLE001 - any load failure: named, and fallback holds
+                raise PolicyLoadError(f"{model_dir}: {type(e).__name__}: {e}") from e
             card = getattr(pol, "card", {})
             for diff in action_mismatches(card):
                 logger.warning(
@@ -126,12 +141,23 @@ class PolicyNode(Node):
         )
         p(
             "obs_timeout_s",
-            0.5,
+            time_rule.WATCHDOG_S,
             _descriptor(
-                "hold still when no observation came for this long (ROS time s)",
+                "hold still when no observation came for this long (ROS time s; default one "
+                "watchdog period, 5 control periods)",
                 0.001,
                 3600.0,
                 read_only=False,
+            ),
+        )
+        p(
+            "stamp_tolerance_s",
+            time_rule.WATCHDOG_S,
+            _descriptor(
+                "time rule: observations stamped further than this ahead of or behind the "
+                "simulator's clock are dropped (sim s)",
+                0.001,
+                3600.0,
             ),
         )
         p(
@@ -182,6 +208,8 @@ class PolicyNode(Node):
         )
         self.filter = ActionFilter(1, float(g("action_cutoff_hz")), float(g("action_rate_hz")))
         self.obs_timeout_ns = int(float(g("obs_timeout_s")) * 1e9)
+        self.tol_ns = int(float(g("stamp_tolerance_s")) * 1e9)
+        self.timeline = time_rule.Timeline(self.tol_ns)
         self.drops = services.DropLog(self.get_logger().error, float(g("log_throttle_s")))
         self.counts = {
             "observations": 0,
@@ -189,31 +217,40 @@ class PolicyNode(Node):
             "repeated": 0,
             "hold_commands": 0,
             "episodes": 0,
+            "repeated_object_info": 0,
+            "timeline_restarts": 0,
         }
         self.infer_ms: deque[float] = deque(maxlen=200)
         self.reset_ns: int | None = None
+        self._info_key: tuple | None = None  # (episode, reset_ns, timeline) of the info in use
         self.filter_start = np.zeros(actions.ACTION_SIZE)
         self.episode_started = True  # until an object info says otherwise
-        self.last_ns = -1
         self.last_msg: JointState | None = None
         self.last_action = np.zeros(actions.ACTION_SIZE)
         self.last_obs_time = None  # rclpy Time of the newest observation (ROS clock)
-        self.layout_ok: bool | None = None
+        self.layout_ok: bool | None = None  # informative only: each observation has its version
         self._state = ""
 
         t = qos.TOPIC_QOS
-        self.pub_cmd = self.create_publisher(JointState, contract.COMMAND, t[contract.COMMAND])
+        self.pub_cmd = self.create_publisher(
+            JointState, relative(contract.COMMAND), t[contract.COMMAND]
+        )
         self.pub_stats = self.create_publisher(String, services.STATS, qos.STATE_QOS)
+        self.diagnostics = nodekit.Diagnostics(self)
         # info and layout first: the executor takes ready subscriptions in creation order
         self.create_subscription(
-            String, services.OBJECT_INFO, self._on_object_info, qos.LATCHED_QOS
+            String, relative(services.OBJECT_INFO), self._on_object_info, qos.LATCHED_SUB_QOS
         )
         self.create_subscription(
-            String, contract.OBSERVATION_LAYOUT, self._on_layout, t[contract.OBSERVATION_LAYOUT]
+            String, relative(contract.OBSERVATION_LAYOUT), self._on_layout, qos.LATCHED_SUB_QOS
         )
         self.create_subscription(
-            JointState, contract.OBSERVATION, self._on_observation, t[contract.OBSERVATION]
+            JointState,
+            relative(contract.OBSERVATION),
+            self._on_observation,
+            t[contract.OBSERVATION],
         )
+        self._jump = nodekit.on_clock_jump(self, self._on_clock_jump)
         self._last_tick = None
         # a clock step of over 10 hold periods (and at least 1 s) is a jump, not a stall
         self.jump_ns = int(max(10.0 / float(g("hold_rate_hz")), 1.0) * 1e9)
@@ -221,6 +258,7 @@ class PolicyNode(Node):
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(float(g("stats_period_s")), self._publish_stats, clock=steady)
         self._logged_drops = 0
+        nodekit.warn_undeclared(self)
         self.get_logger().info(f"running the {self.description}")
         self._set_state("waiting for observations", f"on {contract.OBSERVATION}")
 
@@ -242,18 +280,19 @@ class PolicyNode(Node):
             self.drops.drop("bad_layout", f"bad observation layout message: {e}")
             return
         ok = doc["version"] == obs_layout.VERSION and doc["size"] == obs_layout.SIZE
-        if ok != self.layout_ok:
-            if ok:
-                self.get_logger().info(
-                    f"observation layout {doc['version']} ({doc['size']} "
-                    "values) matches the policy's"
-                )
-            else:
-                self.get_logger().error(
-                    f"observation layout {doc['version']!r} ({doc['size']} values) does not "
-                    f"match the policy's {obs_layout.VERSION!r} ({obs_layout.SIZE}): "
-                    "observations will be dropped"
-                )
+        if not ok:
+            # another publisher's (a second robot's, an old bag's) layout: it disables nothing,
+            # every observation is checked against the policy's layout by its own version
+            self.drops.drop(
+                "foreign_layout",
+                f"observation layout {doc['version']!r} ({doc['size']} values) does not "
+                f"match the policy's {obs_layout.VERSION!r} ({obs_layout.SIZE}): ignored; "
+                "observations of another version are dropped one by one",
+            )
+        elif ok != self.layout_ok:
+            self.get_logger().info(
+                f"observation layout {doc['version']} ({doc['size']} values) matches the policy's"
+            )
         self.layout_ok = ok
 
     def _on_object_info(self, msg: String) -> None:
@@ -269,10 +308,23 @@ class PolicyNode(Node):
                 f"dropped object info on {services.OBJECT_INFO}: {type(e).__name__}: {e}",
             )
             return
+        key = (info.get("episode"), reset_ns, self.counts["timeline_restarts"])
+        if key == self._info_key:  # the simulator re-sent it: nothing new
+            self.counts["repeated_object_info"] += 1
+            return
+        now = nodekit.now_ns(self)
+        if time_rule.ahead_of(reset_ns, now, self.tol_ns):
+            self.drops.drop(
+                "future_episode_info",
+                f"dropped object info of episode {info.get('episode')}: its reset stamp "
+                f"{reset_ns / 1e9:.3f} s is ahead of the clock ({now / 1e9:.3f} s)",
+            )
+            return
+        self._info_key = key
         self.reset_ns = reset_ns
         self.filter_start = np.clip(start, -1.0, 1.0)
         self.episode_started = False
-        if self.last_ns >= reset_ns:  # the new episode's first observation came first
+        if self.timeline.last_ns >= reset_ns:  # the new episode's first observation came first
             self._start_episode()
 
     def _start_episode(self) -> None:
@@ -284,13 +336,6 @@ class PolicyNode(Node):
         self.counts["episodes"] += 1
 
     def _on_observation(self, msg: JointState) -> None:
-        if self.layout_ok is False:
-            self.drops.drop(
-                "layout_mismatch",
-                "dropped an observation: the published layout "
-                f"does not match {obs_layout.VERSION!r}",
-            )
-            return
         try:
             obs, stamp, _ = cv.msg_to_obs(msg, obs_layout.SIZE, obs_layout.VERSION)
         except ValueError as e:
@@ -299,18 +344,29 @@ class PolicyNode(Node):
             )
             return
         ns = cv.stamp_to_ns(stamp)
-        self.last_obs_time = self.get_clock().now()
-        if ns == self.last_ns and self.last_msg is not None:  # a repeated frame: same answer
+        now = nodekit.now_ns(self)
+        why = self.timeline.check(ns, now)
+        if why == time_rule.REPEATED and self.last_msg is not None:  # a repeated frame
             self.counts["repeated"] += 1
+            self.last_obs_time = self.get_clock().now() if now is not None else None
             self.pub_cmd.publish(self.last_msg)
             return
-        if ns < self.last_ns:
+        if why in (time_rule.FUTURE, time_rule.OLD):
+            self.drops.drop(
+                why,
+                f"dropped an observation at {ns / 1e9:.3f} s: more than "
+                f"{self.tol_ns / 1e9:g} s {'ahead of' if why == time_rule.FUTURE else 'behind'} "
+                f"the clock ({now / 1e9:.3f} s)",
+            )
+            return
+        if why == time_rule.LATE:
             self.drops.drop(
                 "late_observation",
                 f"dropped an observation at {ns / 1e9:.3f} s: "
-                f"older than the last one ({self.last_ns / 1e9:.3f} s)",
+                f"older than the last one ({self.timeline.last_ns / 1e9:.3f} s)",
             )
             return
+        self.last_obs_time = self.get_clock().now() if now is not None else None
         if not self.episode_started and self.reset_ns is not None and ns >= self.reset_ns:
             self._start_episode()
         t0 = time.perf_counter()
@@ -318,6 +374,8 @@ class PolicyNode(Node):
             raw = np.asarray(self.policy(obs[None].astype(np.float64)), float).reshape(1, -1)
             if raw.shape != (1, actions.ACTION_SIZE):
                 raise ValueError(f"policy returned shape {raw.shape}")
+            if not np.isfinite(raw).all():
+                raise FloatingPointError(f"policy returned non-finite actions {raw.tolist()}")
         except Exception as e:  # noqa: BLE001 - a failing policy call must not kill the node
             self.drops.drop("policy_error", f"policy failed: {type(e).__name__}: {e}")
             return
@@ -325,16 +383,38 @@ class PolicyNode(Node):
         self.infer_ms.append((time.perf_counter() - t0) * 1e3)
         out = cv.command_to_msg(action, stamp)
         self.pub_cmd.publish(out)
-        self.last_ns, self.last_msg, self.last_action = ns, out, action
+        self.timeline.accept(ns)
+        self.last_msg, self.last_action = out, action
         self.counts["observations"] += 1
         self.counts["commands"] += 1
         self._set_state("running")
 
     # ------------------------------------------------------------------ watchdog
+    def _on_clock_jump(self, delta_ns: int, now: int | None) -> None:
+        """The time rule on a clock jump: back = a new timeline (a restarted simulator), so
+        nothing remembered by stamp stays; forward (the atomic lift test) = not a stall."""
+        if delta_ns < 0:
+            self.timeline.restart()
+            self.last_msg = None
+            self.counts["timeline_restarts"] += 1
+            if time_rule.ahead_of(self.reset_ns, now, self.tol_ns):
+                self.reset_ns = None  # the old timeline's episode
+            self.get_logger().info(
+                f"the clock went back by {-delta_ns / 1e9:.3f} s (a restarted simulator): "
+                "following its new timeline"
+            )
+        elif self.timeline.clock(now):
+            self.get_logger().info("forgot an observation stamp ahead of the clock")
+        self.last_obs_time = None  # the next observation restarts the timeout
+        self._last_tick = None
+
     def _check_stale(self) -> None:
         now = self.get_clock().now()
+        if now.nanoseconds == 0:  # no /clock yet: nothing to measure a timeout with
+            return
         last_tick, self._last_tick = self._last_tick, now
-        if self.last_obs_time is None:
+        self.timeline.clock(now.nanoseconds)
+        if self.last_obs_time is None or last_tick is None:
             return
         if last_tick is not None and (now - last_tick).nanoseconds > self.jump_ns:
             # the clock jumped (the simulator's atomic lift test, a paused sim): not a stall
@@ -345,7 +425,9 @@ class PolicyNode(Node):
             return
         hold = self.last_action.copy()
         hold[:3] = 0.0  # vx, vy, wyaw: the wrist stops; the fingers keep their targets
-        self.pub_cmd.publish(cv.command_to_msg(hold, now))
+        msg = cv.command_to_msg(hold, now)
+        msg.header.frame_id = contract.HOLD_FRAME  # answers no cloud: the simulator knows it
+        self.pub_cmd.publish(msg)
         self.counts["hold_commands"] += 1
         self._set_state(
             "holding", f"no observation for {age / 1e9:.2f} s: wrist stopped, fingers held"
@@ -365,12 +447,17 @@ class PolicyNode(Node):
         }
         self.pub_stats.publish(String(data=services.to_json(doc)))
         total = self.drops.total()
+        self.diagnostics.publish(
+            self._state, self._state != "running", {**self.counts, "dropped": doc["dropped"]}, total
+        )
         if total > self._logged_drops:
             self.get_logger().warning(f"dropped inputs so far: {dict(self.drops.counts)}")
             self._logged_drops = total
 
 
 def main(args: list[str] | None = None) -> int:
+    if nodekit.help_requested(args, __doc__, "src/grasp_policy_node/config/policy_node.yaml"):
+        return 0
     stopping.init(args)
     node = None
     rc = 0

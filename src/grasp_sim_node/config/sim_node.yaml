@@ -10,7 +10,8 @@ sim_node:
     lockstep_wait_s: 0.5         # lockstep: re-publish the latest frame after this long unanswered
     cloud_rate_hz: 25.0          # camera clouds (at control-period ends, so at most 25 Hz)
     joint_state_rate_hz: 100.0   # /joint_states, poses, /clock
-    command_timeout_s: 0.5       # watchdog (sim s): stale commands -> wrist stops, fingers hold
+    command_timeout_s: 0.2       # watchdog (sim s, 5 control periods): no fresh command -> wrist stops, fingers hold
+    sim_cache_size: 4            # simulators (one per object) kept; least recently used freed
     full_frame_clouds: false     # false: only the object (and the hand hiding it); same object points
     stats_period_s: 2.0          # ~/stats period (wall s)
     log_throttle_s: 2.0          # one log line per kind of bad input per this long

@@ -15,6 +15,10 @@ baseline (`baseline.BaselineController` fed from the ray-cast object points, dir
 `GraspSim`: this package needs neither perception nor learning). Rendering is offscreen:
 MUJOCO_GL=egl unless set, with OSMesa as the fallback when EGL cannot make a context.
 
+Colour images show the scene as a figure should (`figure_model`): the BH8-like visual geoms
+of `scene.scene_xml(visual=True)` with the hand's collision boxes hidden, shadows, a textured
+ground; `--collision` draws the simulation's own model (its collision geometry) instead.
+
     render_scene --object 013_apple --seed 3 --steps 60 --out renders
 """
 
@@ -116,8 +120,10 @@ def select_gl() -> str:
     return backend
 
 
-def make_renderer(model: mujoco.MjModel, width: int, height: int) -> mujoco.Renderer:
-    """An offscreen renderer with shadows and reflections off (the scene has one light)."""
+def make_renderer(
+    model: mujoco.MjModel, width: int, height: int, shadows: bool = True
+) -> mujoco.Renderer:
+    """An offscreen renderer; shadows (of the lights that cast them) unless `shadows` is off."""
     backend = select_gl()
     import mujoco
 
@@ -131,9 +137,51 @@ def make_renderer(model: mujoco.MjModel, width: int, height: int) -> mujoco.Rend
             f"MUJOCO_GL={backend}: cannot create a GL context ({e}); "
             f"try MUJOCO_GL={' or '.join(other) or 'egl'}"
         ) from e
-    r.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = False
+    r.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = shadows
     r.scene.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = False
     return r
+
+
+class FigureScene:
+    """The visual twin of one simulation: a model of the same object with the hand's visual
+    geoms (`scene.scene_xml(visual=True)`) whose state is copied from the simulation (the
+    same joints), the collision geoms of the hand hidden. Renders `env` of `sim` as it is."""
+
+    def __init__(self, sim, env: int = 0):
+        import mujoco
+
+        self.sim, self.env = sim, env
+        self.obj = int(sim.active[env])
+        self.model = figure_model(sim.objects[self.obj])
+        self.data = mujoco.MjData(self.model)
+        src = sim.models[self.obj]
+        if (self.model.nq, self.model.nv, self.model.na) != (src.nq, src.nv, src.na):
+            raise RuntimeError("the figure model's joints differ from the simulation's")
+
+    def sync(self) -> mujoco.MjData:
+        """Copy the simulation's state (positions, velocities, activations) and run forward."""
+        import mujoco
+
+        d = self.sim.get_data(self.env)
+        self.data.qpos[:] = d.qpos
+        self.data.qvel[:] = d.qvel
+        if self.model.na:
+            self.data.act[:] = d.act
+        mujoco.mj_forward(self.model, self.data)
+        return self.data
+
+
+def figure_model(spec) -> mujoco.MjModel:
+    """The scene of object `spec` with the BH8-like visual geoms, the hand's collision geoms
+    made invisible (alpha 0), for figures."""
+    import mujoco
+
+    from grasp_sim_node import scene
+
+    m = mujoco.MjModel.from_xml_string(scene.scene_xml(spec, visual=True))
+    for g in scene.HAND_GEOMS:
+        m.geom_rgba[m.geom(g.name).id, 3] = 0.0
+    return m
 
 
 def camera_to_free(spec: CameraSpec) -> mujoco.MjvCamera:
@@ -287,9 +335,13 @@ def render_all(args: argparse.Namespace) -> list[Path]:
     if cams or view:
         import mujoco
 
-        model, data = sim.batch.get_model(0), sim.get_data(0)  # env 0's model: its object
-        mujoco.mj_forward(model, data)
-        renderer = make_renderer(model, w, h)
+        if args.collision:  # the simulation's own model: env 0's, with its object
+            model, data = sim.batch.get_model(0), sim.get_data(0)
+            mujoco.mj_forward(model, data)
+        else:
+            fig = FigureScene(sim, 0)
+            model, data = fig.model, fig.sync()
+        renderer = make_renderer(model, w, h, shadows=not args.collision)
         try:
             for name in cams:
                 spec = sim.rig.cameras[CAMERA_NAMES.index(name)]
@@ -350,6 +402,11 @@ def parser() -> argparse.ArgumentParser:
         "--depth", action="store_true", help="ray-cast depth image of each --camera (all if none)"
     )
     ap.add_argument("--cloud", action="store_true", help="top view of the ray-cast cloud")
+    ap.add_argument(
+        "--collision",
+        action="store_true",
+        help="draw the simulation's collision geometry (default: the BH8-like visual hand)",
+    )
     ap.add_argument("--azimuth", type=float, default=135.0, help="free view, degrees")
     ap.add_argument("--elevation", type=float, default=-35.0, help="free view, degrees")
     ap.add_argument("--distance", type=float, default=0.8, help="free view, metres")

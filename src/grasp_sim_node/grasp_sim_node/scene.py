@@ -13,6 +13,15 @@ Everything runs inside MuJoCo at 500 Hz so that many substeps need no Python:
   hand's motors do, however far the policy moves its target at once.
 Each object gets its own model (`build_models`, padded to one MjData layout); `GraspSim` runs
 each simulation on its object's model.
+
+What figures show (`scene_xml(..., visual=True)`): visual geoms shaped like a BH8 (a round
+palm housing with its pad, a wrist stub, knuckle housings, rounded tapered finger links with
+inner pads) in geom group VISUAL_GROUP, which the cameras' MuJoCo rays exclude
+(`sim.RAY_GROUPS`), with contype 0, conaffinity 0 and mass 0: they change no contact, sensor,
+inertia or ray hit (tested: the same trajectories and clouds bit for bit with and without
+them); two lights (one casting shadows) and a checkered ground. Renders hide the hand's
+collision geoms and show these (`render.figure_model`). The simulation's own models leave them
+out (`VISUAL`), so they cost its speed nothing.
 """
 
 from __future__ import annotations
@@ -43,6 +52,12 @@ JOINT_DAMPING = 0.02
 JOINT_ARMATURE = 0.003  # kg m^2
 LIMIT_SOLREF = "0.004 1"
 WRIST_RANGE = ((-0.6, 1.2), (-0.9, 0.9), (0.0, 0.35), (-2.0 * np.pi, 2.0 * np.pi))
+# The simulation's models are built without the visual geoms: harmless to the dynamics (tested)
+# but 4-9 % of an mj_step (their poses are computed every substep). Renders build a visual twin
+# of a simulation's model (`render.figure_model`: the same joints, so the same qpos).
+VISUAL = False
+VISUAL_GROUP = 2  # geom group of the visual geoms: not cast by the cameras, drawn by renders
+_VIS = 'class="bh_visual"'
 
 
 @dataclass(frozen=True)
@@ -86,7 +101,95 @@ HAND_LINK_BODIES = (
 )
 
 
-def _link_xml(link: hand.Link, mass: float, children: str) -> str:
+def _link_visual_xml(seg: str) -> str:
+    """A BH8-like link in its frame (x along the link, +y the grasping side, z the flexion
+    axis): a joint housing at the axis, a rounded link tapering to its tip, an inner pad."""
+    if seg == "knuckle":  # finger 1/2's swivel arm from the spread axis to the flexion axis
+        return (
+            f'<geom {_VIS} type="capsule" fromto="0.006 0 0 0.006 {-hand.A1 + 0.012} 0" '
+            f'size="0.012" material="bh_metal"/>'
+            f'<geom {_VIS} type="cylinder" pos="{hand.KNUCKLE_X} {-hand.A1} 0" '
+            f'size="0.0125 0.0115" material="bh_metal"/>'
+            f'<geom {_VIS} type="cylinder" pos="0.003 0 0" quat="0.7071068 0 0.7071068 0" '
+            f'size="0.016 0.006" material="bh_dark"/>'
+        )
+    length = hand.LINK_LENGTH[seg]
+    r0, r1 = (0.0092, 0.0082) if seg == "prox" else (0.0086, 0.0062)
+    mid = 0.55 * length
+    return (
+        f'<geom {_VIS} type="cylinder" size="{r0 + 0.0012:.4g} 0.0105" material="bh_metal"/>'
+        f'<geom {_VIS} type="capsule" fromto="0.004 0 0 {mid:.4g} 0 0" size="{r0}" '
+        f'material="bh_dark"/>'
+        f'<geom {_VIS} type="capsule" fromto="{mid:.4g} 0 0 {length - r1:.4g} 0 0" size="{r1}" '
+        f'material="bh_dark"/>'
+        f'<geom {_VIS} type="box" pos="{length / 2:.4g} {r1 - 0.0006:.4g} 0" '
+        f'size="{length / 2 - 0.008:.4g} 0.0014 {r1 - 0.0005:.4g}" material="bh_pad"/>'
+    )
+
+
+def _palm_visual_xml() -> str:
+    """The palm housing (a rounded, stadium-section body filling the palm box), its pad, finger
+    3's fixed knuckle and the wrist stub behind it, in the palm frame."""
+    px, py, pz = hand.PALM_HALF
+    ry = py - pz  # the flat middle of the stadium; the round ends have radius pz
+    hx = px - 0.003
+    cyl = 'quat="0.7071068 0 0.7071068 0"'  # a cylinder's axis along the palm normal (x)
+    housing = "".join(
+        f'<geom {_VIS} type="cylinder" pos="{-px - 0.003} {y} 0" {cyl} size="{pz} {hx}" '
+        f'material="bh_metal"/>'
+        for y in (-ry, ry)
+    )
+    housing += (
+        f'<geom {_VIS} type="box" pos="{-px - 0.003} 0 0" size="{hx} {ry} {pz}" '
+        f'material="bh_metal"/>'
+    )
+    pad = "".join(
+        f'<geom {_VIS} type="cylinder" pos="-0.003 {y} 0" {cyl} size="{pz - 0.002} 0.003" '
+        f'material="bh_pad"/>'
+        for y in (-ry, ry)
+    )
+    pad += (
+        f'<geom {_VIS} type="box" pos="-0.003 0 0" size="0.003 {ry} {pz - 0.002}" '
+        f'material="bh_pad"/>'
+    )
+    back = -2 * px
+    f3 = (
+        f'<geom {_VIS} type="box" pos="0.004 {hand.A1 - 0.004} 0" size="0.006 0.012 0.012" '
+        f'material="bh_metal"/>'
+        f'<geom {_VIS} type="cylinder" pos="{hand.KNUCKLE_X} {hand.A1} 0" size="0.0125 0.0115" '
+        f'material="bh_metal"/>'
+    )
+    wrist = (
+        f'<geom {_VIS} type="cylinder" pos="{back - 0.005} 0 0" {cyl} size="0.042 0.005" '
+        f'material="bh_dark"/>'
+        f'<geom {_VIS} type="cylinder" pos="{back - 0.045} 0 0" {cyl} size="0.03 0.035" '
+        f'material="bh_metal"/>'
+    )
+    return housing + pad + f3 + wrist
+
+
+def _visual_defaults_xml() -> str:
+    # rgba at MuJoCo's default value: the material's colour is drawn
+    return (
+        f'<default class="bh_visual"><geom contype="0" conaffinity="0" group="{VISUAL_GROUP}" '
+        'mass="0" rgba="0.5 0.5 0.5 1"/></default>'
+    )
+
+
+def _visual_assets_xml() -> str:
+    return (
+        '<texture name="sky" type="skybox" builtin="gradient" rgb1="0.86 0.89 0.93" '
+        'rgb2="0.55 0.6 0.68" width="256" height="256"/>'
+        '<texture name="ground_tex" type="2d" builtin="checker" rgb1="0.66 0.66 0.64" '
+        'rgb2="0.56 0.56 0.55" width="512" height="512" mark="edge" markrgb="0.5 0.5 0.5"/>'
+        '<material name="ground_mat" texture="ground_tex" texrepeat="60 60" reflectance="0.05"/>'
+        '<material name="bh_metal" rgba="0.6 0.62 0.66 1" specular="0.5" shininess="0.6"/>'
+        '<material name="bh_dark" rgba="0.17 0.17 0.19 1" specular="0.4" shininess="0.5"/>'
+        '<material name="bh_pad" rgba="0.05 0.05 0.05 1" specular="0.05" shininess="0.1"/>'
+    )
+
+
+def _link_xml(link: hand.Link, mass: float, children: str, visual: bool = False) -> str:
     rng = hand.JOINT_RANGES[link.joint]
     seg = link.name.split("_")[1]
     if seg == "knuckle":
@@ -110,18 +213,20 @@ def _link_xml(link: hand.Link, mass: float, children: str) -> str:
         f'range="{rng[0]:.9g} {rng[1]:.9g}" damping="{JOINT_DAMPING}" armature="{JOINT_ARMATURE}" '
         f'solreflimit="{LIMIT_SOLREF}" {spring}/>'
     )
+    vis = _link_visual_xml(seg) if visual else ""
     return (
         f'<body name="{link.name}" pos="{_fmt(link.pos)}" quat="{_fmt(link.quat)}" gravcomp="1">'
-        f"{joint}{geoms}{children}</body>"
+        f"{joint}{geoms}{vis}{children}</body>"
     )
 
 
-def _finger_tree(parent: str) -> str:
+def _finger_tree(parent: str, visual: bool = False) -> str:
     out = ""
     for link in hand.LINKS:
         if link.parent == parent:
             seg = link.name.split("_")[1]
-            out += _link_xml(link, hand.LINK_MASS[seg], _finger_tree(link.name))
+            sub = _finger_tree(link.name, visual)
+            out += _link_xml(link, hand.LINK_MASS[seg], sub, visual)
     return out
 
 
@@ -143,11 +248,14 @@ def _inject_sites(tree: str) -> str:
     return tree
 
 
-def hand_xml() -> str:
+def hand_xml(visual: bool | None = None) -> str:
+    """The wrist, palm and finger bodies; with `visual` (default `VISUAL`) the BH8-like visual
+    geoms too (after each body's collision geoms, so those keep their order)."""
+    visual = VISUAL if visual is None else visual
     px, py, pz = hand.PALM_HALF
     n_fingers = sum(hand.LINK_MASS[link.name.split("_")[1]] for link in hand.LINKS)
     palm_mass = hand.HAND_MASS - n_fingers
-    tree = _inject_sites(_finger_tree("palm"))
+    tree = _inject_sites(_finger_tree("palm", visual))
     w = hand.HOME_WRIST
     return f"""
     <body name="wrist" pos="{_fmt(w)}" gravcomp="1">
@@ -167,6 +275,7 @@ def hand_xml() -> str:
           mass="0"/>
         <geom name="f3_knuckle" type="capsule" fromto="0.006 {hand.A1 - 0.012} 0
           0.006 {hand.A1 + 0.004} 0" size="0.011" mass="0"/>
+        {_palm_visual_xml() if visual else ""}
         {tree}
       </body>
     </body>"""
@@ -276,11 +385,18 @@ def _pad_xml(n_geoms: int, mesh_faces: tuple[int, ...], at: np.ndarray) -> tuple
 
 
 def scene_xml(
-    spec: ObjectSpec, prefix: str = "o0", pad_geoms: int = 0, pad_meshes: tuple[int, ...] = ()
+    spec: ObjectSpec,
+    prefix: str = "o0",
+    pad_geoms: int = 0,
+    pad_meshes: tuple[int, ...] = (),
+    visual: bool | None = None,
 ) -> str:
     """The hand, the ground and one object (body OBJECT_BODY, geoms named prefix_*); the pads
-    (`_pad_xml`) give models of different objects one MjData layout."""
+    (`_pad_xml`) give models of different objects one MjData layout. `visual` (default
+    `VISUAL`): the hand's visual geoms, the lights' shadows and the ground's texture."""
     from grasp_sim_node import objects as objmod
+
+    visual = VISUAL if visual is None else visual
 
     assets, geoms = objmod.mjcf_assets(spec, prefix=prefix)
     pad_assets, pads = _pad_xml(pad_geoms, pad_meshes, np.asarray(spec.com))
@@ -295,19 +411,43 @@ def scene_xml(
         f"{geoms}{pads}</body>"
     )
     gr = _fmt(GROUND_RGBA)
+    if visual:  # the ground keeps its rgba (the clouds' colour); the texture is drawn under it
+        look = (
+            '<visual><global offwidth="1280" offheight="960"/><quality shadowsize="4096"/>'
+            '<headlight ambient="0.25 0.25 0.25" diffuse="0.3 0.3 0.3" specular="0.1 0.1 0.1"/>'
+            "</visual>"
+        )
+        lights = (
+            '<light name="top" pos="0.3 0 2.5" dir="0 0 -1" directional="true" '
+            'castshadow="false" diffuse="0.35 0.35 0.35"/>'
+            '<light name="key" pos="1.2 -1.0 1.8" dir="-0.55 0.45 -0.7" castshadow="true" '
+            'diffuse="0.65 0.65 0.62" specular="0.3 0.3 0.3"/>'
+        )
+        ground_mat, defaults, vis_assets = (
+            ' material="ground_mat"',
+            _visual_defaults_xml(),
+            _visual_assets_xml(),
+        )
+    else:
+        look = '<visual><global offwidth="640" offheight="480"/><quality shadowsize="0"/></visual>'
+        lights = (
+            '<light name="top" pos="0.3 0 2.5" dir="0 0 -1" directional="true" castshadow="false"/>'
+        )
+        ground_mat = defaults = vis_assets = ""
     return f"""<mujoco model="bh8_planar_grasp">
   <compiler angle="radian" autolimits="true"/>
   <option timestep="0.002" cone="elliptic" impratio="10" integrator="implicitfast"/>
   <size memory="20M"/>
-  <visual><global offwidth="640" offheight="480"/><quality shadowsize="0"/></visual>
+  {look}
   <default>
     <geom friction="{FRICTION}" condim="3" rgba="{_fmt(HAND_RGBA)}"/>
+    {defaults}
   </default>
-  <asset>{assets}{pad_assets}</asset>
+  <asset>{assets}{pad_assets}{vis_assets}</asset>
   <worldbody>
-    <light name="top" pos="0.3 0 2.5" dir="0 0 -1" directional="true" castshadow="false"/>
-    <geom name="ground" type="plane" size="4 4 0.1" rgba="{gr}"/>
-    {hand_xml()}
+    {lights}
+    <geom name="ground" type="plane" size="4 4 0.1" rgba="{gr}"{ground_mat}/>
+    {hand_xml(visual)}
     {body}
   </worldbody>
   <equality>

@@ -27,8 +27,17 @@ Free-running (lockstep false), ticks are paced to real_time_factor (0: as fast a
 with lockstep true, one period runs per /grasp/step call, or, with lockstep_on_command, per
 command answering the latest cloud (stamp equality), still capped by real_time_factor. A lockstep
 sim that gets no answer within lockstep_wait_s re-publishes its latest frame (same stamps).
-Watchdog (free-running): when the newest command is older than command_timeout_s of sim time,
-the wrist velocities are zeroed and the fingers hold their last targets.
+Commands and the time rule (grasp_msgs_py.time_rule, docs/ros_interface.md): a command whose
+stamp is ahead of the simulator's time (it answers no cloud ever published) or older than
+command_timeout_s is dropped and counted; a hold command (header.frame_id "hold") is counted and
+never answers a cloud. Watchdog, free-running and lockstep alike: when the command for the coming
+control period answers no cloud of the last command_timeout_s (default 5 control periods), the
+wrist velocities are zeroed and the fingers hold where their motors are, counted as
+watchdog_holds.
+
+Names are relative (a stack in /robot1 publishes /robot1/grasp/...); /clock stays absolute and a
+namespaced stack remaps it. Objects are prepared (mesh loading and processing) outside the
+simulator's lock while the loop goes on; at most sim_cache_size simulators are kept.
 
 Sim time stays monotonic across resets (a new episode starts one control period after the end
 of the last); the lift test runs atomically (as fast as possible) and its end state is then
@@ -38,10 +47,13 @@ published at its end time. After the lift test the episode is finished: commands
 
 from __future__ import annotations
 
+import ctypes
+import gc
 import json
 import math
 import threading
 import time
+from collections import OrderedDict
 from dataclasses import dataclass
 
 import numpy as np
@@ -52,16 +64,18 @@ from rcl_interfaces.msg import (
     SetParametersResult,
 )
 from rcl_interfaces.srv import SetParameters
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.clock import Clock, ClockType
-from rclpy.executors import ExternalShutdownException
+from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import CameraInfo, JointState, PointCloud2
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
-from grasp_msgs_py import actions, contract, hand, qos, services, stopping
+from grasp_msgs_py import actions, contract, hand, nodekit, qos, services, stopping, time_rule
 from grasp_msgs_py import convert as cv
+from grasp_msgs_py.nodekit import relative
 from grasp_sim_node import key_states, lift, placement
 from grasp_sim_node.grasp_state import SECURE_HOLD, SECURE_SPEED, relative_speed, secured_contacts
 from grasp_sim_node.reactive import hand_object_distance
@@ -79,6 +93,24 @@ class _Command:
     action: np.ndarray  # (7,) normalised
     stamp_ns: int  # the cloud it answers
     received_ns: int  # sim time when it arrived
+
+
+def _malloc_trim() -> None:
+    """Return freed heap pages to the OS (glibc); a no-op elsewhere."""
+    try:
+        ctypes.CDLL("libc.so.6").malloc_trim(0)
+    except (OSError, AttributeError):
+        pass
+
+
+def finger_setpoints(sim: GraspSim, env: int = 0) -> np.ndarray:
+    """The finger motors' present setpoints as finger targets (4,: spread, three proximal
+    angles; rad), the form set_command takes: holding them stops the fingers where their
+    motors are now, and a finger pressing on the object keeps pressing (its setpoint is past
+    its angle). A small accessor on GraspSim's state (finger_actadr, the tendon coupling) kept
+    here until GraspSim has one."""
+    act = np.asarray(sim.act[env, sim.finger_actadr], float)
+    return np.concatenate([act[:1], act[1:] / (1.0 + hand.COUPLING)])
 
 
 @dataclass
@@ -189,13 +221,24 @@ class SimNode(Node):
         )
         p(
             "command_timeout_s",
-            0.5,
+            time_rule.WATCHDOG_S,
             _descriptor(
-                "watchdog: zero the wrist velocities and hold the fingers when the newest command "
-                "is older than this (sim s)",
+                "watchdog, both modes: the wrist stops and the fingers hold where their motors "
+                "are when the command for the coming control period answers a cloud older than "
+                "this, or none came (sim s; default 5 control periods; at least one cloud "
+                "period + one control period is used)",
                 read_only=False,
                 lo=0.001,
                 hi=3600.0,
+            ),
+        )
+        p(
+            "sim_cache_size",
+            4,
+            _descriptor(
+                "simulators (one per object) kept for reuse; the least recently used beyond "
+                "this are freed (about 3 MB each)",
+                lo=None,
             ),
         )
         p(
@@ -223,7 +266,9 @@ class SimNode(Node):
         self.lockstep = bool(g("lockstep"))
         self.on_command = bool(g("lockstep_on_command"))
         self.lockstep_wait = float(g("lockstep_wait_s"))
-        self.command_timeout_ns = int(float(g("command_timeout_s")) * NS)
+        self._timeout_param = float(g("command_timeout_s"))
+        self.command_timeout_ns = int(self._timeout_param * NS)  # set by _build_timing
+        self.cache_size = max(1, int(g("sim_cache_size")))
         self.full_frame = bool(g("full_frame_clouds"))
         self.base_seed = int(g("seed"))
         if self.on_command and not self.lockstep:
@@ -235,7 +280,8 @@ class SimNode(Node):
         self._cond = threading.Condition(self._lock)
         self._running = True
         self._specs: dict = {}
-        self._sims: dict[str, GraspSim] = {}
+        self._sims: OrderedDict[str, GraspSim] = OrderedDict()  # least recently used first
+        self._build_lock = threading.Lock()  # one object build at a time, outside self._lock
         self.sim: GraspSim | None = None
         self.t_ns = 0
         self.ep = _Episode()
@@ -255,50 +301,74 @@ class SimNode(Node):
             "commands_stale_episode": 0,
             "commands_ignored_finished": 0,
             "watchdog_holds": 0,
+            "hold_commands": 0,
+            "commands_out_of_order": 0,
             "lockstep_republish": 0,
             "overruns": 0,
+            "sims_built": 0,
+            "sims_evicted": 0,
         }
+        self.refused: dict[str, int] = {}  # service name -> refused requests
         self._rtf_window = (time.monotonic(), 0)
 
         t = qos.TOPIC_QOS
         self.pub_clock = self.create_publisher(ClockMsg, contract.CLOCK, t[contract.CLOCK])
         self.pub_js = self.create_publisher(
-            JointState, contract.JOINT_STATES, t[contract.JOINT_STATES]
+            JointState, relative(contract.JOINT_STATES), t[contract.JOINT_STATES]
         )
         self.pub_palm = self.create_publisher(
-            cv.PoseStamped, contract.PALM_POSE, t[contract.PALM_POSE]
+            cv.PoseStamped, relative(contract.PALM_POSE), t[contract.PALM_POSE]
         )
         self.pub_obj = self.create_publisher(
-            cv.PoseStamped, contract.OBJECT_POSE, t[contract.OBJECT_POSE]
+            cv.PoseStamped, relative(contract.OBJECT_POSE), t[contract.OBJECT_POSE]
         )
         self.pub_clouds = [
-            self.create_publisher(PointCloud2, n, t[n]) for n in contract.CAMERA_POINTS
+            self.create_publisher(PointCloud2, relative(n), t[n]) for n in contract.CAMERA_POINTS
         ]
-        self.pub_info = [self.create_publisher(CameraInfo, n, t[n]) for n in contract.CAMERA_INFO]
-        self.pub_object_info = self.create_publisher(String, services.OBJECT_INFO, qos.LATCHED_QOS)
-        self.pub_contact = self.create_publisher(String, services.CONTACT_STATE, qos.STATE_QOS)
-        self.pub_stats = self.create_publisher(String, services.STATS, qos.STATE_QOS)
-        self.create_subscription(
-            JointState, contract.COMMAND, self._on_command, t[contract.COMMAND]
+        self.pub_info = [
+            self.create_publisher(CameraInfo, relative(n), t[n]) for n in contract.CAMERA_INFO
+        ]
+        self.pub_object_info = self.create_publisher(
+            String, relative(services.OBJECT_INFO), qos.LATCHED_QOS
         )
-        for name, parse, handle in (
-            (contract.SRV_RESET, services.parse_reset, self._reset_response),
-            (contract.SRV_DISTURB, services.parse_disturb, self._disturb),
-            (contract.SRV_LIFT_TEST, services.parse_lift, self._lift),
+        self.pub_contact = self.create_publisher(
+            String, relative(services.CONTACT_STATE), qos.STATE_QOS
+        )
+        self.pub_stats = self.create_publisher(String, services.STATS, qos.STATE_QOS)
+        self.diagnostics = nodekit.Diagnostics(self)
+        self.create_subscription(
+            JointState, relative(contract.COMMAND), self._on_command, t[contract.COMMAND]
+        )
+        # services in their own group: with the multi-threaded executor of main a reset that
+        # loads a mesh does not hold up commands, /grasp/step or the other services' refusals
+        slow = MutuallyExclusiveCallbackGroup()
+        for name, parse, handle, group in (
+            (contract.SRV_RESET, services.parse_reset, self._reset_response, slow),
+            (contract.SRV_DISTURB, services.parse_disturb, self._disturb, None),
+            (contract.SRV_LIFT_TEST, services.parse_lift, self._lift, slow),
         ):
             self.create_service(
                 SetParameters,
-                name,
+                relative(name),
                 lambda rq, rs, n=name, p=parse, h=handle: self._serve(n, p, h, rq, rs),
+                callback_group=group,
             )
-        self.create_service(Trigger, contract.SRV_STEP, self._srv_step)
+        self.create_service(
+            Trigger,
+            relative(contract.SRV_STEP),
+            self._srv_step,
+            callback_group=MutuallyExclusiveCallbackGroup(),
+        )
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(float(g("stats_period_s")), self._publish_stats, clock=steady)
         self._logged_drops = 0
+        nodekit.warn_undeclared(self)
 
         # the first episode, from the parameters (raises on a bad object: main exits 1)
+        first = services.ResetRequest(object=str(g("object")))
+        self._prepare_sim(first.object)
         with self._lock:
-            self._reset(services.ResetRequest(object=str(g("object"))))
+            self._reset(first)
         self._build_timing(float(g("cloud_rate_hz")), float(g("joint_state_rate_hz")))
         self._thread = threading.Thread(target=self._run, name="sim_loop", daemon=True)
         self._thread.start()
@@ -338,32 +408,82 @@ class SimNode(Node):
                 f"{control_hz / every:g} Hz"
             )
         self.cloud_every = every
+        self._set_timeout(self._timeout_param)
+
+    def _set_timeout(self, timeout_s: float) -> None:
+        self._timeout_param = float(timeout_s)
+        eff = time_rule.effective_command_timeout(timeout_s, self.cloud_every)
+        if eff > timeout_s + 1e-9:
+            self.get_logger().warning(
+                f"command_timeout_s {timeout_s:g} is shorter than a cloud period plus a control "
+                f"period: using {eff:g} s"
+            )
+        self.command_timeout_ns = int(round(eff * NS))
 
     def _on_set_parameters(self, params) -> SetParametersResult:
         for prm in params:
             if prm.name == "real_time_factor":
                 self.rtf = float(prm.value)
             elif prm.name == "command_timeout_s":
-                self.command_timeout_ns = int(float(prm.value) * NS)
+                self._set_timeout(float(prm.value))
             elif prm.name == "lockstep_wait_s":
                 self.lockstep_wait = float(prm.value)
             elif prm.name == "log_throttle_s":
                 self.drops.period = float(prm.value)
         return SetParametersResult(successful=True)
 
-    def _get_sim(self, name: str) -> GraspSim:
-        """The simulator of object `name` (built once, then reused)."""
-        if name not in self._sims:
-            from grasp_sim_node import objects
+    def _prepare_sim(self, name: str | None) -> None:
+        """Build the simulator of object `name` if it is not cached: mesh loading and processing
+        run here, *without* the simulator's lock, so the loop keeps its clock and topics while
+        a new object is prepared (the reset then answers once it is ready). Raises on a bad
+        object, before anything has changed."""
+        name = name or (self.ep.info["object"]["name"] if self.ep.info else "cube")
+        with self._build_lock:
+            with self._lock:
+                if name in self._sims:
+                    return
+            spec, sim = self._build(name)
+            with self._lock:
+                self._specs[name] = spec
+                self._sims[name] = sim
 
-            spec = objects.load_object(name)
-            sim = GraspSim([spec], n_envs=1)
-            sim.qfrc = sim.batch.bind("qfrc_actuator")
-            sim.js_qadr = np.concatenate([sim.wrist_qadr, sim.finger_qadr])
-            sim.js_dadr = np.concatenate([sim.wrist_dadr, sim.finger_dadr])
-            self._specs[name] = spec
-            self._sims[name] = sim
+    def _build(self, name: str) -> tuple:
+        from grasp_sim_node import objects
+
+        spec = objects.load_object(name)
+        sim = GraspSim([spec], n_envs=1)
+        sim.qfrc = sim.batch.bind("qfrc_actuator")
+        sim.js_qadr = np.concatenate([sim.wrist_qadr, sim.finger_qadr])
+        sim.js_dadr = np.concatenate([sim.wrist_dadr, sim.finger_dadr])
+        self.counts["sims_built"] += 1
+        return spec, sim
+
+    def _get_sim(self, name: str) -> GraspSim:
+        """The simulator of object `name` (lock held): prepared by _prepare_sim (else built
+        here, under the lock), marked most recently used."""
+        if name not in self._sims:
+            self._specs[name], self._sims[name] = self._build(name)
+        self._sims.move_to_end(name)
         return self._sims[name]
+
+    def _evict(self) -> None:
+        """Free the least recently used simulators beyond `sim_cache_size` (never the running
+        one). Called without the lock held: collecting them and handing the freed heap back
+        to the OS (glibc malloc_trim; without it RSS creeps up as objects cycle) takes a few
+        ms that the loop does not wait for."""
+        with self._lock:
+            victims = []
+            while len(self._sims) > self.cache_size:
+                old = [k for k, v in self._sims.items() if v is not self.sim]
+                if not old:
+                    break
+                victims.append(self._sims.pop(old[0]))
+                del self._specs[old[0]]
+                self.counts["sims_evicted"] += 1
+        if victims:
+            del victims
+            gc.collect()
+            _malloc_trim()
 
     # ------------------------------------------------------------------ state changes
     def _set_state(self, state: str, why: str = "") -> None:
@@ -449,6 +569,10 @@ class SimNode(Node):
                             "no command answers the latest cloud "
                             f"(t = {self.t_ns / NS:.3f} s): re-publishing it",
                         )
+                    # the latched object info again too: a partner that joined while its
+                    # first delivery was lost (a reader's history overrun) gets it this way
+                    if self.ep.info is not None:
+                        self.pub_object_info.publish(String(data=services.to_json(self.ep.info)))
                     self._publish_tick()
                     self._publish_clouds()
                 waited_since = time.monotonic()
@@ -463,18 +587,25 @@ class SimNode(Node):
             return
         cmd = self._cmd
         if cmd is None or cmd.stamp_ns < self.ep.start_ns:
-            if self._state not in ("running", "waiting for commands"):
-                self._set_state("waiting for commands")
-            return  # the reset's commands hold the hand still
-        age = self.t_ns - cmd.received_ns
-        if not self.lockstep and age > self.command_timeout_ns:
+            if self._finger_targets is None:  # nothing applied yet: the reset's hold stands
+                if self._state not in ("running", "waiting for commands"):
+                    self._set_state("waiting for commands")
+                return
+            age = self.t_ns - self.ep.start_ns
+        else:
+            age = self.t_ns - cmd.stamp_ns  # by the answered cloud's stamp, in both modes
+        if cmd is None or age > self.command_timeout_ns:
+            # the watchdog: no command answers a cloud of the last command_timeout_s
             self.counts["watchdog_holds"] += 1
             self._set_state(
-                "stale", f"no command for {age / NS:.2f} s of sim time: wrist stopped, fingers held"
+                "stale",
+                f"no command for the clouds of the last {age / NS:.2f} s of sim time: wrist "
+                "stopped, fingers held where they are",
             )
-            f = self._finger_targets
-            if f is not None:
-                self.sim.set_command(np.zeros((1, 3)), f[None])
+            f = finger_setpoints(self.sim)
+            self.sim.set_command(np.zeros((1, 3)), f[None])
+            self._finger_targets = f
+            self._cmd = None
             return
         v, f = actions.to_physical(cmd.action)
         self.sim.set_command(v[None], f[None])
@@ -568,6 +699,8 @@ class SimNode(Node):
                 ep.secured_at_ns = self.t_ns
                 ep.first_secured_ns = ep.first_secured_ns or self.t_ns
                 self.get_logger().info(f"grasp secured at t = {self._ep_s():.2f} s")
+            elif secured and not ep.secured:
+                self.get_logger().info(f"grasp secured again at t = {self._ep_s():.2f} s")
             elif ep.secured and not secured:
                 self.get_logger().info(f"grasp no longer secured at t = {self._ep_s():.2f} s")
             ep.secured = secured
@@ -612,9 +745,17 @@ class SimNode(Node):
             "real_time_factor": rtf,
             **self.counts,
             "dropped": dict(self.drops.counts),
+            "refused": dict(self.refused),
         }
         self.pub_stats.publish(String(data=services.to_json(doc)))
         total = self.drops.total()
+        degraded = self._state.startswith(("waiting", "stale"))
+        self.diagnostics.publish(
+            self._state,
+            degraded,
+            {k: v for k, v in doc.items() if k not in ("node", "state")},
+            total,
+        )
         if total > self._logged_drops:
             self.get_logger().warning(f"dropped inputs so far: {dict(self.drops.counts)}")
             self._logged_drops = total
@@ -626,14 +767,39 @@ class SimNode(Node):
         except (ValueError, TypeError) as e:
             self.drops.drop("bad_command", f"dropped a command on {contract.COMMAND}: {e}")
             return
+        ns = cv.stamp_to_ns(stamp)
+        if msg.header.frame_id == contract.HOLD_FRAME:
+            # the policy holding (no observation): it answers no cloud, so it never advances a
+            # lockstep period; the watchdog holds the wrist once the last answer is too old
+            with self._cond:
+                self.counts["hold_commands"] += 1
+            return
         with self._cond:
             self.counts["commands"] += 1
-            ns = cv.stamp_to_ns(stamp)
             if ns < self.ep.start_ns:
                 self.counts["commands_stale_episode"] += 1  # answers a cloud of the last episode
                 return
-            if self.ep.finished:
+            if self.ep.finished:  # the lift test ran: the hand holds until the next reset
                 self.counts["commands_ignored_finished"] += 1
+                return
+            why = time_rule.command_age_ok(ns, self.t_ns, self.command_timeout_ns)
+            if why is not None:
+                self.drops.drop(
+                    "future_command" if why == time_rule.FUTURE else "stale_command",
+                    f"dropped a command stamped {ns / NS:.3f} s: "
+                    + (
+                        f"no cloud that late was published (sim time {self.t_ns / NS:.3f} s)"
+                        if why == time_rule.FUTURE
+                        else f"older than command_timeout_s ({self.command_timeout_ns / NS:g} s) "
+                        f"at sim time {self.t_ns / NS:.3f} s"
+                    ),
+                )
+                return
+            if self._cmd is not None and ns < self._cmd.stamp_ns:
+                # answers an older cloud than the command already here: commands only go
+                # forward (a repeated or reordered answer never replaces the newest one)
+                self.counts["commands_out_of_order"] += 1
+                return
             self._cmd = _Command(action, ns, self.t_ns)
             if ns == self._last_cloud_ns:
                 self._answered = True
@@ -649,15 +815,23 @@ class SimNode(Node):
             req = parse(services.args_from_parameters(request.parameters))
             return handle(req, response)
         except services.RequestError as e:
+            self._refuse(name)
             self.get_logger().error(f"{name} refused: {e}")
             return services.fill_response(response, False, str(e))
         except Exception as e:  # noqa: BLE001 - e.g. an object that fails to load
+            self._refuse(name)
             self.get_logger().error(f"{name} failed: {type(e).__name__}: {e}")
             return services.fill_response(response, False, f"{type(e).__name__}: {e}")
 
+    def _refuse(self, name: str) -> None:
+        with self._lock:
+            self.refused[name] = self.refused.get(name, 0) + 1
+
     def _reset_response(self, req: services.ResetRequest, response):
+        self._prepare_sim(req.object)  # mesh work off the loop's lock: it keeps publishing
         with self._cond:
             info = self._reset(req)
+        self._evict()
         return services.fill_response(response, True, info)
 
     def _reset(self, req: services.ResetRequest) -> dict:
@@ -770,6 +944,7 @@ class SimNode(Node):
                 return services.fill_response(response, True, out)
             if ep.finished:
                 why = f"episode {ep.index} is finished (lift test ran): nothing to arm"
+                self._refuse(contract.SRV_DISTURB)
                 self.get_logger().error(f"/grasp/disturb refused: {why}")
                 return services.fill_response(response, False, why)
             if ep.armed is not None:
@@ -777,6 +952,7 @@ class SimNode(Node):
                     f"a push is armed already ({ep.armed.as_dict()}); it fires, or a reset "
                     "discards it"
                 )
+                self._refuse(contract.SRV_DISTURB)
                 self.get_logger().error(f"/grasp/disturb refused: {why}")
                 return services.fill_response(response, False, why)
             ep.armed = req
@@ -850,6 +1026,7 @@ class SimNode(Node):
                     f"the lift test already ran in episode {ep.index}; call "
                     f"{contract.SRV_RESET} first"
                 )
+                self._refuse(contract.SRV_LIFT_TEST)
                 self.get_logger().error(f"/grasp/lift_test refused: {why}")
                 return services.fill_response(response, False, why)
             c = sim.contacts()
@@ -911,6 +1088,7 @@ class SimNode(Node):
 
     def _srv_step(self, request, response):
         if not self.lockstep:
+            self._refuse(contract.SRV_STEP)
             response.success = False
             response.message = "lockstep is off: the simulator runs freely (set lockstep:=true)"
             return response
@@ -943,13 +1121,17 @@ class SimNode(Node):
 
 
 def main(args: list[str] | None = None) -> int:
+    if nodekit.help_requested(args, __doc__, "src/grasp_sim_node/config/sim_node.yaml"):
+        return 0
     stopping.init(args)
     node = None
     rc = 0
     try:
         node = SimNode()
         node.context.on_shutdown(node.close)
-        rclpy.spin(node)
+        # two threads: a reset preparing a new object (its own callback group) does not hold
+        # up commands and the other services
+        rclpy.spin(node, executor=MultiThreadedExecutor(num_threads=2))
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except Exception as e:  # noqa: BLE001 - start-up errors: one clear line, exit 1

@@ -1,0 +1,277 @@
+"""docs/training.md from the recipe's stored runs: seeds, budgets, wall time, selection curves
+against env steps and wall time, and each seed's gate, regenerated from `results/<run>/` alone.
+
+    grasp_training_report --collect runs/grasp_s1 --as grasp_s1   # copy a run's small logs
+    grasp_training_report                                          # rewrite docs/training.md
+
+A collected run folder holds `config.json`, `progress.csv`, `eval.csv`,
+`eval_close_fingers.csv`, `run.json` (command, seed, commit, machine, when `grasp_train` wrote
+one) and, once gated, `gate/gate.json` + `gate/trials.jsonl` (`grasp_gate --out`).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from grasp_learning import gate
+from grasp_learning.plot import LogError, read_eval, read_progress
+
+ROOT = Path(__file__).resolve().parents[3]
+RESULTS = ROOT / "results"
+DOC = ROOT / "docs" / "training.md"
+SMALL = ("config.json", "progress.csv", "eval.csv", "eval_close_fingers.csv", "run.json")
+
+
+def collect(run: Path, name: str, results: Path = RESULTS) -> Path:
+    """Copy a run's small logs (and its gate, if any) to results/<name>/."""
+    dst = results / name
+    dst.mkdir(parents=True, exist_ok=True)
+    found = [f for f in SMALL if (run / f).exists()]
+    if "progress.csv" not in found:
+        raise SystemExit(f"{run}: no progress.csv (is this a grasp_train run folder?)")
+    for f in found:
+        shutil.copy2(run / f, dst / f)
+    for f in ("gate.json", "trials.jsonl"):
+        if (run / "gate" / f).exists():
+            (dst / "gate").mkdir(exist_ok=True)
+            shutil.copy2(run / "gate" / f, dst / "gate" / f)
+    return dst
+
+
+def _close_fingers(path: Path) -> tuple[np.ndarray, np.ndarray] | None:
+    if not path.exists():
+        return None
+    rows = [r.split(",") for r in path.read_text().splitlines() if r.strip()]
+    return np.array([float(r[0]) for r in rows]), np.array([float(r[2]) for r in rows])
+
+
+def _diff(a, b, prefix: str = "") -> list[str]:
+    """Dotted keys whose values differ between two config dicts."""
+    if isinstance(a, dict) and isinstance(b, dict):
+        return [
+            d for k in sorted(set(a) | set(b)) for d in _diff(a.get(k), b.get(k), f"{prefix}{k}.")
+        ]
+    return [] if a == b else [prefix.rstrip(".")]
+
+
+def recipe_differences(cfg: dict) -> list[str]:
+    """What a stored run's config changed against today's recipe (seed and budget aside)."""
+    from grasp_learning.train import RECIPE, TrainConfig
+
+    recipe = json.loads(json.dumps(TrainConfig.from_file(RECIPE).to_dict()))  # as stored
+    return [k for k in _diff(cfg, recipe) if k not in ("seed", "total_timesteps")]
+
+
+def summarize_run(folder: Path) -> dict:
+    cfg = json.loads((folder / "config.json").read_text())
+    prog = read_progress(folder / "progress.csv")
+    ev = read_eval(folder / "eval.csv")
+    cf = _close_fingers(folder / "eval_close_fingers.csv")
+    info = json.loads((folder / "run.json").read_text()) if (folder / "run.json").exists() else {}
+    gate_v = None
+    if (folder / "gate" / "gate.json").exists():
+        gate_v = json.loads((folder / "gate" / "gate.json").read_text())
+    out = {
+        "name": folder.name,
+        "seed": cfg["seed"],
+        "budget": cfg["total_timesteps"],
+        "steps": int(prog["steps"][-1]),
+        "wall_s": float(prog["wall_s"][-1]),
+        "fps_median": float(np.nanmedian(prog["fps"])),
+        "info": info,
+        "differs": recipe_differences(cfg),
+        "gate": gate_v,
+        "evals": 0,
+    }
+    if ev is not None:
+        i = int(np.argmax(ev["lift"]))
+        first90 = np.flatnonzero(ev["lift"] >= 0.9 - 1e-9)
+        out.update(
+            evals=len(ev["steps"]),
+            best_lift=float(ev["lift"][i]),
+            best_lift_steps=int(ev["steps"][i]),
+            last_lift=float(ev["lift"][-1]),
+            first_90=(
+                (int(ev["steps"][first90[0]]), float(ev["wall_s"][first90[0]]))
+                if len(first90)
+                else None
+            ),
+        )
+    if cf is not None:
+        out["best_close_fingers"] = float(cf[1].max())
+        out["last_close_fingers"] = float(cf[1][-1])
+    return out
+
+
+def figure(folders: list[Path], out: Path) -> Path:
+    """Selection figures (training-object lift, close-fingers recovery) against env steps and
+    wall time, one line per run."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(2, 2, figsize=(10, 6.5), squeeze=False)
+    for folder in folders:
+        ev = read_eval(folder / "eval.csv")
+        cf = _close_fingers(folder / "eval_close_fingers.csv")
+        if ev is None:
+            continue
+        for col, x, unit in ((0, ev["steps"] / 1e6, "M env steps"), (1, ev["wall_s"] / 3600, "h")):
+            axes[0, col].plot(x, 100 * ev["lift"], marker="o", ms=3, label=folder.name)
+            axes[0, col].set_xlabel(unit)
+            axes[0, col].set_ylabel("training-object lift (%)")
+        if cf is not None:
+            wall = np.interp(cf[0], ev["steps"], ev["wall_s"])
+            for col, x in ((0, cf[0] / 1e6), (1, wall / 3600)):
+                axes[1, col].plot(x, 100 * cf[1], marker="o", ms=3, label=folder.name)
+        axes[1, 0].set_xlabel("M env steps")
+        axes[1, 1].set_xlabel("h")
+        for col in (0, 1):
+            axes[1, col].set_ylabel("close-fingers recovered (%)")
+    for ax in axes.flat:
+        ax.set_ylim(-5, 105)
+        ax.grid(alpha=0.3)
+    axes[0, 0].legend(fontsize=8)
+    fig.suptitle("Model-selection figures of the recipe's runs (trials 0-9 and 100-104)")
+    fig.tight_layout()
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=110)
+    plt.close(fig)
+    return out
+
+
+def _pct(x: float | None) -> str:
+    return "-" if x is None else f"{100 * x:.1f} %"
+
+
+def report(results: Path = RESULTS, doc: Path = DOC) -> str:
+    folders = sorted(p for p in results.glob("grasp_s*") if (p / "progress.csv").exists())
+    lines = [
+        "# Training: the recipe, its seeds and its gate",
+        "",
+        "Generated by `grasp_training_report` from `results/grasp_s*/` (do not edit by hand).",
+        "",
+        "The recipe is `configs/grasp.json`; each seed is one command from random weights:",
+        "",
+        "```bash",
+        "grasp_train --config configs/grasp.json --run runs/grasp_s<N> --seed <N>",
+        "grasp_gate --model runs/grasp_s<N>/best --out runs/grasp_s<N>/gate",
+        "grasp_training_report --collect runs/grasp_s<N> --as grasp_s<N> && grasp_training_report",
+        "```",
+        "",
+    ]
+    if not folders:
+        lines += ["No run of the recipe is stored yet.", ""]
+    runs = []
+    for f in folders:
+        try:
+            runs.append((f, summarize_run(f)))
+        except (LogError, OSError, KeyError, ValueError) as e:
+            lines += [f"- `{f.name}`: unreadable ({e})"]
+    if runs:
+        lines += [
+            "| run | seed | budget | steps reached | wall time | median env steps/s | "
+            "evaluations | best selection lift (at) | last lift | close fingers (best / last) | "
+            "first 90 % lift | gate |",
+            "|---|---|---|---|---|---|---|---|---|---|---|---|",
+        ]
+        for _f, s in runs:
+            first = s.get("first_90")
+            g = s["gate"]
+            lines.append(
+                f"| `{s['name']}` | {s['seed']} | {s['budget'] / 1e6:.1f} M | "
+                f"{s['steps'] / 1e6:.2f} M | {s['wall_s'] / 3600:.2f} h | {s['fps_median']:.0f} | "
+                f"{s['evals']} | {_pct(s.get('best_lift'))} "
+                f"({s.get('best_lift_steps', 0) / 1e6:.2f} M) | "
+                f"{_pct(s.get('last_lift'))} | {_pct(s.get('best_close_fingers'))} / "
+                f"{_pct(s.get('last_close_fingers'))} | "
+                + ("-" if not first else f"{first[0] / 1e6:.2f} M, {first[1] / 3600:.2f} h")
+                + " | "
+                + ("not gated" if g is None else f"{g['passed']}/{len(g['lines'])} lines")
+                + " |"
+            )
+        lines.append("")
+        png = doc.parent / "training" / "selection_curves.png"
+        figure([f for f, _ in runs], png)
+        lines += [f"![selection curves]({png.relative_to(doc.parent).as_posix()})", ""]
+        for _f, s in runs:
+            lines += [f"## `{s['name']}`", ""]
+            info = s["info"]
+            if info:
+                starts = info.get("starts") or [info]
+                first = starts[0]
+                lines += [
+                    f"- command: `{' '.join(first.get('argv', []))}`"
+                    + (
+                        f", resumed {len(starts) - 1} time(s) (`--resume`)"
+                        if len(starts) > 1
+                        else ""
+                    ),
+                    f"- commit {first.get('git_commit', '?')}, machine: {first.get('cpu', '?')}, "
+                    f"{first.get('cpus', '?')} CPUs; started {first.get('started', '?')}",
+                ]
+                if info.get("note"):
+                    lines.append(f"- {info['note']}")
+            if s["differs"]:
+                lines.append(
+                    "- **not today's recipe**: its config differs from `configs/grasp.json` in "
+                    + ", ".join(f"`{k}`" for k in s["differs"])
+                )
+            if s["steps"] < s["budget"]:
+                lines.append(
+                    f"- **stopped at {s['steps']:,} of its {s['budget']:,} steps**: "
+                    "not a finished run of the recipe."
+                )
+            if s["gate"] is None:
+                lines.append("- not gated yet (`grasp_gate`).")
+            else:
+                lines += ["", gate.table(s["gate"])]
+            lines.append("")
+    tp = results / "train_throughput.json"
+    if tp.exists():
+        t = json.loads(tp.read_text())
+        lines += [
+            "## Training speed",
+            "",
+            "`python benchmarks/train_throughput.py --json results/train_throughput.json`: "
+            f"training {np.median(t['training']):.0f} env steps/s against the env's best "
+            f"two-worker rate {np.median(t['env_best_two_workers']):.0f} (ratio "
+            f"{t['ratio']:.2f}, goal >= 0.80)"
+            + (
+                f"; evaluation {100 * t['eval_share']:.1f} % of the wall time (goal <= 10 %)"
+                if "eval_share" in t
+                else ""
+            )
+            + f". Machine: {t.get('machine', {}).get('cpu', '?')}; probe before: "
+            f"{t.get('probe_before_text', '?')}, after: {t.get('probe_after_text', '?')}",
+            "",
+        ]
+    text = "\n".join(lines).rstrip() + "\n"
+    doc.parent.mkdir(parents=True, exist_ok=True)
+    doc.write_text(text)
+    return text
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="grasp_training_report", description=__doc__.split("\n")[0])
+    ap.add_argument("--collect", type=Path, metavar="RUN", help="copy a run's small logs first")
+    ap.add_argument("--as", dest="name", help="with --collect: the name under results/")
+    ap.add_argument("--results", type=Path, default=RESULTS)
+    ap.add_argument("--doc", type=Path, default=DOC)
+    args = ap.parse_args(argv)
+    if args.collect is not None:
+        print(collect(args.collect, args.name or args.collect.name, args.results))
+    report(args.results, args.doc)
+    print(f"wrote {args.doc}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

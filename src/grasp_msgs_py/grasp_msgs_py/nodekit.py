@@ -1,0 +1,133 @@
+"""What the three nodes do the same way on ROS: the simulator's clock and its jumps, /diagnostics,
+warnings about parameters nobody declared, `--help` without starting a node, relative names.
+
+The time rule itself (what a stamp ahead of or behind the clock means) is `time_rule`, ROS-free.
+"""
+
+from __future__ import annotations
+
+import difflib
+import sys
+from collections.abc import Callable, Mapping
+from typing import Any
+
+from grasp_msgs_py import time_rule
+
+DIAGNOSTICS = "/diagnostics"  # the standard aggregator topic (one per ROS graph, by convention)
+HARDWARE_ID = "grasp_stack"
+
+
+def relative(name: str) -> str:
+    """The contract's name as a relative one ("/grasp/observation" -> "grasp/observation"):
+    it resolves to the same name in the root namespace and to /robot1/grasp/observation for a
+    node started in /robot1. /clock stays absolute (rclpy's TimeSource subscribes to "/clock";
+    a namespaced stack remaps it, see launcher.namespace_args)."""
+    return name if name == "/clock" else name.lstrip("/")
+
+
+def now_ns(node: Any) -> int | None:
+    """The simulator's clock in ns as the node sees it (use_sim_time), None while no /clock
+    message has arrived yet (rclpy's ROS time is then 0) and None without use_sim_time: the
+    system clock says nothing about simulated stamps, so only the order checks apply."""
+    clock = node.get_clock()
+    if not getattr(clock, "ros_time_is_active", False):
+        return None
+    ns = clock.now().nanoseconds
+    return ns if ns > 0 else None
+
+
+def on_clock_jump(node: Any, callback: Callable[[int, int | None], None]) -> Any:
+    """Call `callback(delta_ns, now_ns)` after the node's clock jumped back (any amount: the
+    simulator restarted), forward by more than one watchdog period (the atomic lift test, a
+    first /clock after a restart), or was switched to simulated time. Keep the returned handle:
+    the callback lives as long as it does. Runs in the executor thread that handles /clock."""
+    from rclpy.clock import JumpThreshold
+    from rclpy.duration import Duration
+
+    threshold = JumpThreshold(
+        min_forward=Duration(nanoseconds=int(time_rule.WATCHDOG_S * time_rule.NS)),
+        min_backward=Duration(nanoseconds=-1),
+        on_clock_change=True,
+    )
+
+    def post(jump) -> None:
+        callback(int(jump.delta.nanoseconds), now_ns(node))
+
+    return node.get_clock().create_jump_callback(threshold, post_callback=post)
+
+
+def warn_undeclared(node: Any) -> list[str]:
+    """Warn about every parameter given to the node (parameter file, -p) that it does not
+    declare, e.g. `-p model:=...` for model_dir (rclpy ignores those silently); returns them."""
+    declared = set(node._parameters)
+    unknown = sorted(n for n in node._parameter_overrides if n not in declared)
+    for name in unknown:
+        close = difflib.get_close_matches(name, sorted(declared), n=1, cutoff=0.5)
+        hint = f" (did you mean {close[0]}?)" if close else ""
+        node.get_logger().warning(
+            f"parameter {name!r} is not a parameter of {node.get_name()} and is ignored{hint}; "
+            f"its parameters: {', '.join(sorted(declared))}"
+        )
+    return unknown
+
+
+def help_requested(argv: list[str] | None, doc: str, params_file: str) -> bool:
+    """True (after printing `doc` and where the parameters are described) when the command
+    line asks for --help/-h before any --ros-args: the node is then not started."""
+    args = list(sys.argv[1:] if argv is None else argv[1:])
+    if "--ros-args" in args:
+        args = args[: args.index("--ros-args")]
+    if not ({"-h", "--help"} & set(args)):
+        return False
+    print(doc.strip())
+    print(
+        f"\nParameters (with descriptions and defaults): {params_file}\n"
+        "Usage: <node> [--ros-args --params-file FILE -p NAME:=VALUE -r __ns:=/robot1 ...]"
+    )
+    return True
+
+
+class Diagnostics:
+    """One diagnostic_msgs/DiagnosticStatus per node on /diagnostics, named after the node's
+    fully qualified name, with its state as the message and its counters as values."""
+
+    def __init__(self, node: Any) -> None:
+        from diagnostic_msgs.msg import DiagnosticArray
+
+        from grasp_msgs_py import qos
+
+        self.node = node
+        self.pub = node.create_publisher(DiagnosticArray, DIAGNOSTICS, qos.STATE_QOS)
+        self._drops = 0
+
+    def publish(self, state: str, degraded: bool, values: Mapping[str, Any], drops: int) -> None:
+        """WARN while `degraded` (waiting, holding, stale) or when inputs were dropped since the
+        last report, else OK."""
+        from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+
+        new_drops = drops - self._drops
+        self._drops = drops
+        level = DiagnosticStatus.WARN if degraded or new_drops > 0 else DiagnosticStatus.OK
+        message = state + (
+            f"; {new_drops} input(s) dropped since the last report" if new_drops else ""
+        )
+        status = DiagnosticStatus(
+            level=level,
+            name=self.node.get_fully_qualified_name(),
+            message=message,
+            hardware_id=HARDWARE_ID,
+            values=[KeyValue(key=str(k), value=str(v)) for k, v in _flat(values).items()],
+        )
+        msg = DiagnosticArray(status=[status])
+        msg.header.stamp = self.node.get_clock().now().to_msg()
+        self.pub.publish(msg)
+
+
+def _flat(values: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for k, v in values.items():
+        if isinstance(v, Mapping):
+            out.update(_flat(v, f"{prefix}{k}."))
+        else:
+            out[f"{prefix}{k}"] = v
+    return out

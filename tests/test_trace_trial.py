@@ -1,0 +1,29 @@
+"""scripts/trace_trial.py (the README's one-trial timeline) prints the trial it is asked for and
+refuses an index outside the batch."""
+
+from __future__ import annotations
+
+import importlib.util
+import re
+from pathlib import Path
+
+import pytest
+
+SCRIPT = Path(__file__).resolve().parents[1] / "scripts" / "trace_trial.py"
+
+
+def load():
+    spec = importlib.util.spec_from_file_location("trace_trial", SCRIPT)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def test_trace_trial_prints_the_chosen_trial_of_the_batch(capsys):
+    trace = load()
+    assert trace.main(["cube", "static", "1", "--trials", "2", "--every", "100"]) == 0
+    lines = [x for x in capsys.readouterr().out.splitlines() if x.startswith("t=")]
+    assert [re.match(r"t=(\S+)", x).group(1) for x in lines] == ["0.04", "4.04"]
+    assert all("obj_palm=" in x and "inner=" in x for x in lines)
+    with pytest.raises(SystemExit):
+        trace.main(["cube", "static", "5", "--trials", "2"])  # not in the batch 0-1

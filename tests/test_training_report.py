@@ -1,0 +1,57 @@
+"""docs/training.md is regenerated from stored run logs alone: its figures are the logs'."""
+
+from __future__ import annotations
+
+import json
+
+from grasp_learning import gate, training_report
+from grasp_learning.train import TrainConfig
+
+
+def _fake_run(folder, seed: int, lifts: list[float]) -> None:
+    folder.mkdir(parents=True)
+    cfg = TrainConfig(seed=seed, total_timesteps=1_000_000)
+    (folder / "config.json").write_text(json.dumps(cfg.to_dict()))
+    steps = [250_000 * (i + 1) for i in range(len(lifts))]
+    rows = ["steps,wall_s,fps"] + [f"{s},{s / 1000:.1f},1000.0" for s in steps]
+    (folder / "progress.csv").write_text("\n".join(rows) + "\n")
+    per = json.dumps({"cube": 1.0})
+    ev = [f"{s},{s / 1000:.1f},{v:.3f},{per}" for s, v in zip(steps, lifts, strict=True)]
+    (folder / "eval.csv").write_text("\n".join(ev) + "\n")
+    cf = [f"{s},{s / 1000:.1f},0.400" for s in steps]
+    (folder / "eval_close_fingers.csv").write_text("\n".join(cf) + "\n")
+
+
+def test_report_reads_every_figure_from_the_stored_runs(tmp_path):
+    results, doc = tmp_path / "results", tmp_path / "docs" / "training.md"
+    _fake_run(results / "grasp_s1", 1, [0.25, 0.925, 0.85, 0.95])
+    _fake_run(results / "grasp_s2", 2, [0.0, 0.5])
+    (results / "grasp_s1" / "gate").mkdir()
+    v = gate.verdicts([])
+    (results / "grasp_s1" / "gate" / "gate.json").write_text(json.dumps(v))
+    text = training_report.report(results, doc)
+    assert doc.read_text() == text
+    row1 = next(r for r in text.splitlines() if r.startswith("| `grasp_s1`"))
+    # best lift 95 % at 1.0M, first 90 % at 0.5M steps (500 s), 4 evaluations, finished
+    assert "95.0 % (1.00 M)" in row1 and "0.50 M, 0.14 h" in row1 and "| 4 |" in row1
+    assert "0/12 lines" in row1
+    row2 = next(r for r in text.splitlines() if r.startswith("| `grasp_s2`"))
+    assert "not gated" in row2 and "50.0 %" in row2
+    assert "stopped at 500,000 of its 1,000,000 steps" in text
+    assert (doc.parent / "training" / "selection_curves.png").stat().st_size > 10_000
+
+
+def test_collect_copies_the_small_logs_and_refuses_a_folder_without_them(tmp_path):
+    run = tmp_path / "runs" / "grasp_s3"
+    _fake_run(run, 3, [0.5])
+    (run / "checkpoint.pt").write_bytes(b"x" * 100)
+    dst = training_report.collect(run, "grasp_s3", tmp_path / "results")
+    assert sorted(p.name for p in dst.iterdir()) == sorted(
+        ["config.json", "progress.csv", "eval.csv", "eval_close_fingers.csv"]
+    )
+    try:
+        training_report.collect(tmp_path, "x", tmp_path / "results")
+    except SystemExit as e:
+        assert "no progress.csv" in str(e)
+    else:
+        raise AssertionError("collect accepted a folder without progress.csv")
