@@ -248,11 +248,7 @@ def test_study_through_ray_killed_and_resumed(tmp_path):
             assert p.poll() is None, (tmp_path / "first.log").read_text()
             assert time.time() < deadline, "no run finished in 10 minutes"
             time.sleep(0.2)
-        other = next(n for n in names if not (root / n / study.DONE).exists())
-        # the other job under way: killed once it has a checkpoint (or after 15 s of it)
-        t = time.time()
-        while not (root / other / "checkpoint.pt").exists() and time.time() - t < 15:
-            time.sleep(0.1)
+        # killed at once: on a fast machine the other (tiny) job would finish within seconds
     finally:
         os.killpg(p.pid, signal.SIGKILL)  # the driver and the local Ray instance it started
         p.wait()
