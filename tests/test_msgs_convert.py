@@ -56,6 +56,15 @@ def test_stamp_edge_cases() -> None:
     for bad in (-0.1, math.nan, math.inf):
         with pytest.raises(ValueError, match="stamp"):
             cv.stamp_from_seconds(bad)
+    # Time.sec is int32 on the wire: a larger one would arrive wrapped (in the past), so it is
+    # refused here, by seconds and by nanoseconds alike (an ns count passed as seconds, say)
+    top = cv.MAX_STAMP_SEC
+    assert cv.stamp_from_ns(top * 1_000_000_000) == Time(sec=top, nanosec=0)
+    msg = deserialize_message(serialize_message(cv.stamp_from_seconds(top)), Time)
+    assert msg.sec == top
+    for call, arg in ((cv.stamp_from_seconds, 83e9 + 1e15), (cv.stamp_from_ns, (top + 1) * 10**9)):
+        with pytest.raises(ValueError, match="int32"):
+            call(arg)
 
 
 # --- PointCloud2 -----------------------------------------------------------------------------

@@ -16,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from grasp_msgs_py import contract, obs_layout, qos, services, time_rule
 from grasp_msgs_py import convert as cv
@@ -35,6 +36,15 @@ PERIOD_NS = int(round(time_rule.CONTROL_PERIOD_S * 1e9))
 RECOVERY_PERIODS = 50  # the issue's bound for a restarted node
 ANSWER_PERIODS = time_rule.WATCHDOG_PERIODS  # for a bad input: within one watchdog period
 GUARD_S = 60.0  # hang guard (wall s); the expected times are a few seconds at most
+RESEND_S = 3.0  # a bad message not counted within this is sent again (see sent_until_dropped)
+# the harness's own subscriptions keep every message: a test process starved of CPU for a few
+# periods (node start-up on two cores) must not lose a command and take it for an unanswered cloud
+HARNESS_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=5000,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.VOLATILE,
+)
 
 
 class Harness:
@@ -54,11 +64,12 @@ class Harness:
         self.observations: list[int] = []
         self.palm: list[tuple[int, np.ndarray, float]] = []
         self.js_ns = -1
+        self.children: dict | None = None  # the stack's node processes (for dump), once known
         n = self.node
-        n.create_subscription(JointState, contract.COMMAND, self._on_cmd, qos.COMMAND_QOS)
-        n.create_subscription(String, services.CONTACT_STATE, self._on_contact, qos.STATE_QOS)
-        n.create_subscription(JointState, contract.OBSERVATION, self._on_obs, qos.OBSERVATION_QOS)
-        n.create_subscription(PoseStamped, contract.PALM_POSE, self._on_palm, qos.STATE_QOS)
+        n.create_subscription(JointState, contract.COMMAND, self._on_cmd, HARNESS_QOS)
+        n.create_subscription(String, services.CONTACT_STATE, self._on_contact, HARNESS_QOS)
+        n.create_subscription(JointState, contract.OBSERVATION, self._on_obs, HARNESS_QOS)
+        n.create_subscription(PoseStamped, contract.PALM_POSE, self._on_palm, HARNESS_QOS)
         n.create_subscription(JointState, contract.JOINT_STATES, self._on_js, qos.STATE_QOS)
 
     def _on_cmd(self, msg) -> None:
@@ -101,8 +112,21 @@ class Harness:
                 if out is not None and out is not False:
                     return out
                 left = deadline - time.monotonic()
-                assert left > 0, f"hang guard: {what} not within {guard:g} s wall"
+                assert left > 0, f"hang guard: {what} not within {guard:g} s wall\n{self.dump()}"
                 self.cond.wait(min(left, 0.2))
+
+    def dump(self) -> str:
+        """What the graph was doing (for a hang guard's message): the last period ends and
+        whether each got its command, each node's latest ~/stats and its log tail."""
+        ends = [
+            f"{c / 1e9:.3f}{'' if c in self.commands else ' (unanswered)'}"
+            for c in self.contacts[-12:]
+        ]
+        lines = [f"last period ends: {', '.join(ends)}"]
+        lines += [f"{n}: {json.dumps(st)}" for n, st in sorted(self.client.stats.items())]
+        for exe, child in (self.children or {}).items():
+            lines += [f"--- {exe} (exit {child.returncode}), last lines:", *list(child.tail)[-15:]]
+        return "\n".join(lines)
 
     def answered_after(self, after_ns: int, periods: int = 10, start: int = 0) -> int:
         """Wait until `periods` period ends after `after_ns` (of the contact states from index
@@ -134,6 +158,21 @@ def stats_drop(client: StackClient, node: str, reason: str, before: int, guard: 
             return n
         time.sleep(0.1)
     raise AssertionError(f"{node} did not count a {reason} drop: {client.stats.get(node)}")
+
+
+def sent_until_dropped(
+    client: StackClient, node: str, reason: str, before: int, send, guard: float = GUARD_S
+) -> int:
+    """send() again every RESEND_S until `node` counts more `reason` drops than `before`: a
+    best-effort message sent before the subscriber has matched the new publisher is lost."""
+    deadline = time.monotonic() + guard
+    while True:
+        send()
+        try:
+            return stats_drop(client, node, reason, before, min(RESEND_S, guard))
+        except AssertionError:
+            if time.monotonic() > deadline:
+                raise
 
 
 def dropped(client: StackClient, node: str, reason: str) -> int:
@@ -187,6 +226,7 @@ def stack():
         client = StackClient(domain_id=DOMAIN_ID, name="hostile_test")
         try:
             h = Harness(client)
+            h.children = s.children
             client.wait_ready(GUARD_S, s.alive)
             info = client.reset(object="cube", x=0.35, y=0.05, seed=1)
             h.answered_after(info["reset_ns"], 5)
@@ -221,12 +261,22 @@ def _publishers(client: StackClient):
         "layout": n.create_publisher(String, contract.OBSERVATION_LAYOUT, qos.LATCHED_QOS),
         "info": n.create_publisher(String, services.OBJECT_INFO, qos.LATCHED_QOS),
     }
+    # matched by the node that must get them: the harness's own subscriptions to observations
+    # and commands count too, and a message sent before the match is lost (volatile QoS)
     deadline = time.monotonic() + GUARD_S
     for p in [*pubs["clouds"], pubs["obs"], pubs["cmd"]]:
-        while p.get_subscription_count() < 1:
-            assert time.monotonic() < deadline, f"nobody subscribes to {p.topic_name}"
+        infos = n.get_subscriptions_info_by_topic(p.topic_name)
+        own = sum(i.node_name == n.get_name() for i in infos)
+        while p.get_subscription_count() < own + 1:
+            assert time.monotonic() < deadline, f"no node subscribes to {p.topic_name}"
             time.sleep(0.05)
     return pubs
+
+
+def _send_clouds(pubs: dict, msgs) -> None:
+    for pub, msg in zip(pubs["clouds"], msgs, strict=False):
+        pub.publish(msg)
+        time.sleep(0.05)  # clouds are best effort, depth 2: no burst
 
 
 def _destroy(client: StackClient, pubs: dict) -> None:
@@ -247,18 +297,19 @@ def test_pair_stamped_just_after_the_newest_tick_blocks_nothing(stack) -> None:
             (st.get("dropped") or {}).get(r, 0) for r in reasons[1:]
         )
 
-    before = handled()
     try:
-        for _ in range(4):
-            t = h.wait(lambda: h.js_ns if h.js_ns > 0 else None, "a joint state")
-            for pub, msg in zip(pubs["clouds"], _cloud_pair(t + 1_000_000), strict=True):
-                pub.publish(msg)
-                time.sleep(0.01)
-            h.keeps_answering(h.sim_ns())
-        deadline = time.monotonic() + GUARD_S
-        while handled() < before + 4:  # each of the 4 pairs counted under one of `reasons`
-            assert time.monotonic() < deadline, client.stats.get("perception_node")
-            time.sleep(0.1)
+        for _ in range(4):  # each pair counted under one of `reasons` (sent again if lost)
+            before, deadline = handled(), time.monotonic() + GUARD_S
+            while handled() <= before:
+                assert time.monotonic() < deadline, client.stats.get("perception_node")
+                t = h.wait(lambda: h.js_ns if h.js_ns > 0 else None, "a joint state")
+                for pub, msg in zip(pubs["clouds"], _cloud_pair(t + 1_000_000), strict=True):
+                    pub.publish(msg)
+                    time.sleep(0.01)
+                h.keeps_answering(h.sim_ns())
+                resend = time.monotonic() + RESEND_S
+                while handled() <= before and time.monotonic() < resend:
+                    time.sleep(0.1)
         s.alive()
     finally:
         _destroy(client, pubs)
@@ -280,19 +331,23 @@ def test_stamps_far_ahead_and_behind_are_dropped_and_counted(stack) -> None:
         }
         now = h.sim_ns()
         far = now + 1_000_000 * 10**9
-        for pub, msg in zip(pubs["clouds"], _cloud_pair(far), strict=True):
-            pub.publish(msg)
-            time.sleep(0.05)  # clouds are best effort, depth 2: no burst
-        pubs["obs"].publish(cv.obs_to_msg(np.zeros(obs_layout.SIZE), far, obs_layout.VERSION))
         go = np.array([1.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0])  # would drive the wrist away
-        pubs["cmd"].publish(cv.command_to_msg(go, cv.stamp_from_ns(far)))
-        pubs["cmd"].publish(cv.command_to_msg(go, cv.stamp_from_ns(now - 10**9)))
-        for pub, msg in zip(pubs["clouds"], _cloud_pair(now - 10**9), strict=True):
-            pub.publish(msg)
-            time.sleep(0.05)
+        sends = {
+            ("perception_node", "future_stamp"): lambda: _send_clouds(pubs, _cloud_pair(far)),
+            ("policy_node", "future_stamp"): lambda: pubs["obs"].publish(
+                cv.obs_to_msg(np.zeros(obs_layout.SIZE), cv.stamp_from_ns(far), obs_layout.VERSION)
+            ),
+            ("sim_node", "future_command"): lambda: pubs["cmd"].publish(
+                cv.command_to_msg(go, cv.stamp_from_ns(far))
+            ),
+            ("sim_node", "stale_command"): lambda: pubs["cmd"].publish(
+                cv.command_to_msg(go, cv.stamp_from_ns(now - 10**9))
+            ),
+            ("perception_node", "old_stamp"): lambda: _send_clouds(pubs, _cloud_pair(now - 10**9)),
+        }
+        for (node, reason), send in sends.items():
+            sent_until_dropped(client, node, reason, before[node, reason], send)
         h.keeps_answering(now)
-        for (node, reason), n in before.items():
-            stats_drop(client, node, reason, n)
         s.alive()
     finally:
         _destroy(client, pubs)
@@ -332,31 +387,33 @@ def test_values_beyond_float32_are_refused_after_the_cast(stack) -> None:
         b_cloud = dropped(client, "perception_node", "bad_cloud")
         b_obs = dropped(client, "policy_node", "bad_observation")
         now = h.sim_ns()
-        for big in (1e30, 3e38):  # float32 fields: finite, but their squares overflow
-            xyz = np.array([[0.3, 0.0, 0.05], [big, 0.0, 0.0]])
-            for pub, msg in zip(pubs["clouds"], _cloud_pair(now, xyz), strict=True):
-                pub.publish(msg)
-                time.sleep(0.05)  # clouds are best effort, depth 2: no burst
-        # float64 fields of 1e39 and 1e300: finite as float64, inf as float32
-        for big in (1e39, 1e300):
-            msg = _cloud_pair(now)[0]
-            pts = np.zeros((2, 4), "<f8")
-            pts[0, :3] = [0.3, 0.0, 0.05]
-            pts[1, :3] = [big, 0.0, 0.0]
-            msg.fields = [
-                PointField(name=n, offset=8 * i, datatype=PointField.FLOAT64, count=1)
-                for i, n in enumerate("xyz")
-            ] + [PointField(name="rgb", offset=24, datatype=PointField.UINT32, count=1)]
-            msg.point_step, msg.width, msg.row_step = 32, 2, 64
-            msg.data = cv._byte_array(pts)
-            pubs["clouds"][0].publish(msg)
-            time.sleep(0.05)
-        for big in (1e30, 1e39, 1e300):
-            vec = np.zeros(obs_layout.SIZE)
-            vec[5] = big
-            pubs["obs"].publish(cv.obs_to_msg(vec, cv.stamp_from_ns(now), obs_layout.VERSION))
-        stats_drop(client, "perception_node", "bad_cloud", b_cloud + 3)
-        stats_drop(client, "policy_node", "bad_observation", b_obs + 2)
+
+        def bad_clouds() -> None:
+            for big in (1e30, 3e38):  # float32 fields: finite, but their squares overflow
+                xyz = np.array([[0.3, 0.0, 0.05], [big, 0.0, 0.0]])
+                _send_clouds(pubs, _cloud_pair(now, xyz))
+            # float64 fields of 1e39 and 1e300: finite as float64, inf as float32
+            for big in (1e39, 1e300):
+                msg = _cloud_pair(now)[0]
+                pts = np.zeros((2, 4), "<f8")
+                pts[0, :3] = [0.3, 0.0, 0.05]
+                pts[1, :3] = [big, 0.0, 0.0]
+                msg.fields = [
+                    PointField(name=n, offset=8 * i, datatype=PointField.FLOAT64, count=1)
+                    for i, n in enumerate("xyz")
+                ] + [PointField(name="rgb", offset=24, datatype=PointField.UINT32, count=1)]
+                msg.point_step, msg.width, msg.row_step = 32, 2, 64
+                msg.data = cv._byte_array(pts)
+                _send_clouds(pubs, [msg])
+
+        def bad_observations() -> None:
+            for big in (1e30, 1e39, 1e300):
+                vec = np.zeros(obs_layout.SIZE)
+                vec[5] = big
+                pubs["obs"].publish(cv.obs_to_msg(vec, cv.stamp_from_ns(now), obs_layout.VERSION))
+
+        sent_until_dropped(client, "perception_node", "bad_cloud", b_cloud + 3, bad_clouds)
+        sent_until_dropped(client, "policy_node", "bad_observation", b_obs + 2, bad_observations)
         h.keeps_answering(now)
         s.alive()
     finally:

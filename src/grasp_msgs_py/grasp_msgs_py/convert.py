@@ -57,6 +57,15 @@ MAX_CLOUD_COORD = 1.0e4  # m
 MAX_OBS_ABS = 1.0e6
 
 
+MAX_STAMP_SEC = 2**31 - 1  # builtin_interfaces/Time.sec is int32: beyond it the wire wraps
+
+
+def _time(sec: int, nanosec: int, what: str) -> Time:
+    if sec > MAX_STAMP_SEC:  # rclpy would serialise it modulo 2**32: a stamp in the past
+        raise ValueError(f"stamp {what} is beyond Time.sec's int32 range ({MAX_STAMP_SEC} s)")
+    return Time(sec=int(sec), nanosec=int(nanosec))
+
+
 def stamp_from_seconds(t: float) -> Time:
     """builtin_interfaces/Time from seconds (>= 0), nanoseconds rounded to nearest."""
     t = float(t)
@@ -66,7 +75,7 @@ def stamp_from_seconds(t: float) -> Time:
     nanosec = round((t - sec) * _NS)
     if nanosec >= _NS:
         sec, nanosec = sec + 1, nanosec - _NS
-    return Time(sec=int(sec), nanosec=int(nanosec))
+    return _time(sec, nanosec, f"{t:g} s")
 
 
 def seconds_from_stamp(stamp: Time) -> float:
@@ -82,7 +91,7 @@ def stamp_to_ns(stamp: Time) -> int:
 def stamp_from_ns(ns: int) -> Time:
     if ns < 0:
         raise ValueError(f"stamp nanoseconds must be >= 0, got {ns}")
-    return Time(sec=int(ns // _NS), nanosec=int(ns % _NS))
+    return _time(ns // _NS, ns % _NS, f"{ns} ns")
 
 
 def _as_time(stamp: StampLike) -> Time:

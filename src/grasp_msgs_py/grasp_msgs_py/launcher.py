@@ -259,6 +259,7 @@ class StackClient:
     info: dict | None = None
     events: list[Event] = field(default_factory=list)
     stats: dict = field(default_factory=dict)
+    handles_lost: int = 0  # wait sets that met an entity destroyed meanwhile (see _spin)
 
     def __post_init__(self) -> None:
         import rclpy
@@ -271,6 +272,7 @@ class StackClient:
         from grasp_msgs_py import qos
 
         self._lock = threading.Lock()
+        self._closing = False
         self._touched = False
         self.namespace = normalize_namespace(self.namespace)
         self.context = Context()
@@ -311,12 +313,20 @@ class StackClient:
         return name if name == "/clock" or not self.namespace else self.namespace + name
 
     def _spin(self) -> None:
+        """Spin until shutdown. A publisher or subscription that the caller's thread destroys
+        while this thread builds its wait set raises InvalidHandle here (rclpy entities are not
+        thread-safe); the entity is gone and the next wait set leaves it out, so spinning goes
+        on: a dead spin thread would silence every topic and service of the client."""
+        from rclpy._rclpy_pybind11 import InvalidHandle
         from rclpy.executors import ExternalShutdownException
 
-        try:
-            self._executor.spin()
-        except ExternalShutdownException:
-            pass
+        while self.context.ok() and not self._closing:
+            try:
+                self._executor.spin_once(timeout_sec=0.1)
+            except ExternalShutdownException:
+                return
+            except InvalidHandle:
+                self.handles_lost += 1
 
     def _on_contact(self, msg: Any) -> None:
         import json
@@ -489,6 +499,7 @@ class StackClient:
     def close(self) -> None:
         import rclpy
 
+        self._closing = True
         self._executor.shutdown(timeout_sec=2.0)
         self.node.destroy_node()
         rclpy.try_shutdown(context=self.context)
