@@ -56,6 +56,39 @@ def on_clock_jump(node: Any, callback: Callable[[int, int | None], None]) -> Any
     return node.get_clock().create_jump_callback(threshold, post_callback=post)
 
 
+def object_info(node: Any, data: str, parse: Callable[[dict], Any]) -> tuple[dict, Any] | None:
+    """The object info message's document and `parse(doc)` (the node's own fields of it), or
+    None after counting a "bad_object_info" drop (node.drops) when either fails."""
+    import json
+
+    from grasp_msgs_py import services
+
+    try:
+        doc = json.loads(data)
+        return doc, parse(doc)
+    except (ValueError, KeyError, TypeError, AttributeError) as e:
+        node.drops.drop(
+            "bad_object_info",
+            f"dropped object info on {services.OBJECT_INFO}: {type(e).__name__}: {e}",
+        )
+        return None
+
+
+def future_episode(node: Any, info: dict, reset_ns: int) -> bool:
+    """The time rule for an episode start: object info whose reset stamp is ahead of the
+    clock by more than the node's tolerance (node.tol_ns) would discard every frame until the
+    clock got there, so it is refused (a "future_episode_info" drop) and the episode stays."""
+    now = now_ns(node)
+    if not time_rule.ahead_of(reset_ns, now, node.tol_ns):
+        return False
+    node.drops.drop(
+        "future_episode_info",
+        f"dropped object info of episode {info.get('episode')}: its reset stamp "
+        f"{reset_ns / 1e9:.3f} s is ahead of the clock ({now / 1e9:.3f} s)",
+    )
+    return True
+
+
 def warn_undeclared(node: Any) -> list[str]:
     """Warn about every parameter given to the node (parameter file, -p) that it does not
     declare, e.g. `-p model:=...` for model_dir (rclpy ignores those silently); returns them."""

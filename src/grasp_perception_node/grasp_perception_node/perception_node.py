@@ -33,7 +33,6 @@ back (a restarted simulator) forgets everything remembered by stamp. Names are r
 
 from __future__ import annotations
 
-import json
 import time
 from collections import OrderedDict, deque
 
@@ -70,6 +69,15 @@ def _same_episode(a: dict, b: dict) -> bool:
         b.get("reset_ns"),
         b.get("object"),
     )
+
+
+def _episode_fields(info: dict) -> tuple[int, np.ndarray]:
+    """What perception takes from the object info: the reset stamp and the object's colour."""
+    rgba = info["object"]["rgba"]
+    rgb = rgb8(rgba)
+    if rgb.shape != (3,):
+        raise ValueError(f"rgba {rgba!r} is not 3 or 4 numbers")
+    return int(info["reset_ns"]), rgb
 
 
 def _descriptor(
@@ -222,19 +230,10 @@ class PerceptionNode(Node):
 
     # ------------------------------------------------------------------ inputs
     def _on_object_info(self, msg: String) -> None:
-        try:
-            info = json.loads(msg.data)
-            rgba = info["object"]["rgba"]
-            reset_ns = int(info["reset_ns"])
-            rgb = rgb8(rgba)
-            if rgb.shape != (3,):
-                raise ValueError(f"rgba {rgba!r} is not 3 or 4 numbers")
-        except (ValueError, KeyError, TypeError, AttributeError) as e:
-            self.drops.drop(
-                "bad_object_info",
-                f"dropped object info on {services.OBJECT_INFO}: {type(e).__name__}: {e}",
-            )
+        got = nodekit.object_info(self, msg.data, _episode_fields)
+        if got is None:
             return
+        info, (reset_ns, rgb) = got
         if (
             self.info is not None
             and _same_episode(info, self.info)
@@ -242,14 +241,7 @@ class PerceptionNode(Node):
         ):
             self.counts["repeated_object_info"] += 1  # the simulator re-sent it: nothing new
             return
-        now = nodekit.now_ns(self)
-        if time_rule.ahead_of(reset_ns, now, self.tol_ns):
-            # would discard every cloud until the clock got there: refused, the episode stays
-            self.drops.drop(
-                "future_episode_info",
-                f"dropped object info of episode {info.get('episode')}: its reset stamp "
-                f"{reset_ns / 1e9:.3f} s is ahead of the clock ({now / 1e9:.3f} s)",
-            )
+        if nodekit.future_episode(self, info, reset_ns):
             return
         if self.timeline.last_ns >= reset_ns:
             self.drops.drop(

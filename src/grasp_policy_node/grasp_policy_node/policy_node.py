@@ -35,7 +35,6 @@ again. Topic names are relative (namespaces).
 
 from __future__ import annotations
 
-import json
 import time
 from collections import deque
 from pathlib import Path
@@ -55,6 +54,14 @@ from grasp_msgs_py.nodekit import relative
 from grasp_policy_node.action_filter import DEFAULT_CUTOFF_HZ, ActionFilter
 
 POLICIES = ("learned", "scripted")
+
+
+def _episode_fields(info: dict) -> tuple[int, np.ndarray]:
+    """What the policy takes from the object info: the reset stamp and the filter's start."""
+    start = np.asarray(info.get("filter_start", [0.0] * actions.ACTION_SIZE), float)
+    if start.shape != (actions.ACTION_SIZE,) or not np.isfinite(start).all():
+        raise ValueError(f"filter_start {info.get('filter_start')!r}")
+    return int(info["reset_ns"]), start
 
 
 def _descriptor(
@@ -296,29 +303,15 @@ class PolicyNode(Node):
         self.layout_ok = ok
 
     def _on_object_info(self, msg: String) -> None:
-        try:
-            info = json.loads(msg.data)
-            reset_ns = int(info["reset_ns"])
-            start = np.asarray(info.get("filter_start", [0.0] * actions.ACTION_SIZE), float)
-            if start.shape != (actions.ACTION_SIZE,) or not np.isfinite(start).all():
-                raise ValueError(f"filter_start {info.get('filter_start')!r}")
-        except (ValueError, KeyError, TypeError) as e:
-            self.drops.drop(
-                "bad_object_info",
-                f"dropped object info on {services.OBJECT_INFO}: {type(e).__name__}: {e}",
-            )
+        got = nodekit.object_info(self, msg.data, _episode_fields)
+        if got is None:
             return
+        info, (reset_ns, start) = got
         key = (info.get("episode"), reset_ns, self.counts["timeline_restarts"])
         if key == self._info_key:  # the simulator re-sent it: nothing new
             self.counts["repeated_object_info"] += 1
             return
-        now = nodekit.now_ns(self)
-        if time_rule.ahead_of(reset_ns, now, self.tol_ns):
-            self.drops.drop(
-                "future_episode_info",
-                f"dropped object info of episode {info.get('episode')}: its reset stamp "
-                f"{reset_ns / 1e9:.3f} s is ahead of the clock ({now / 1e9:.3f} s)",
-            )
+        if nodekit.future_episode(self, info, reset_ns):
             return
         self._info_key = key
         self.reset_ns = reset_ns
