@@ -79,8 +79,8 @@ class Watch:
         self.commands: dict[int, float] = {}
         self.quiet: list[list[float]] = []  # [start, end] wall windows excluded from stalls
         n = client.node
-        n.create_subscription(String, services.CONTACT_STATE, self._on_contact, qos.STATE_QOS)
-        n.create_subscription(JointState, contract.COMMAND, self._on_cmd, qos.COMMAND_QOS)
+        n.create_subscription(String, services.CONTACT_STATE, self._on_contact, qos.WATCH_QOS)
+        n.create_subscription(JointState, contract.COMMAND, self._on_cmd, qos.WATCH_QOS)
 
     def _on_contact(self, msg) -> None:
         stamp = int(round(json.loads(msg.data)["stamp"] * 1e9))
@@ -187,10 +187,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", type=Path, default=None, help="JSON summary")
     args = ap.parse_args(argv)
 
-    from sensor_msgs.msg import JointState, PointCloud2
-    from std_msgs.msg import String
-
-    from grasp_msgs_py import contract, qos, services
+    from grasp_msgs_py import contract
     from grasp_msgs_py.launcher import StackClient, start_node, stop_children
 
     contract.apply_ros_env(args.domain_id)
@@ -236,17 +233,8 @@ def main(argv: list[str] | None = None) -> int:
 
     try:
         watch = Watch(client)
-        n = client.node
-        pubs = {
-            "clouds": [
-                n.create_publisher(PointCloud2, t, qos.SENSOR_QOS) for t in contract.CAMERA_POINTS
-            ],
-            "obs": n.create_publisher(JointState, contract.OBSERVATION, qos.OBSERVATION_QOS),
-            "cmd": n.create_publisher(JointState, contract.COMMAND, qos.COMMAND_QOS),
-            "layout": n.create_publisher(String, contract.OBSERVATION_LAYOUT, qos.LATCHED_QOS),
-            "info": n.create_publisher(String, services.OBJECT_INFO, qos.LATCHED_QOS),
-        }
         client.wait_ready(120.0, alive)
+        pubs = client.input_publishers(120.0)
         sampler.start()
         deadline = t_start + args.minutes * 60.0
         k = 0

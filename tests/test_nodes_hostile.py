@@ -16,7 +16,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from grasp_msgs_py import contract, obs_layout, qos, services, time_rule
 from grasp_msgs_py import convert as cv
@@ -37,14 +36,6 @@ RECOVERY_PERIODS = 50  # the issue's bound for a restarted node
 ANSWER_PERIODS = time_rule.WATCHDOG_PERIODS  # for a bad input: within one watchdog period
 GUARD_S = 60.0  # hang guard (wall s); the expected times are a few seconds at most
 RESEND_S = 3.0  # a bad message not counted within this is sent again (see sent_until_dropped)
-# the harness's own subscriptions keep every message: a test process starved of CPU for a few
-# periods (node start-up on two cores) must not lose a command and take it for an unanswered cloud
-HARNESS_QOS = QoSProfile(
-    history=HistoryPolicy.KEEP_LAST,
-    depth=5000,
-    reliability=ReliabilityPolicy.RELIABLE,
-    durability=DurabilityPolicy.VOLATILE,
-)
 
 
 class Harness:
@@ -66,10 +57,10 @@ class Harness:
         self.js_ns = -1
         self.children: dict | None = None  # the stack's node processes (for dump), once known
         n = self.node
-        n.create_subscription(JointState, contract.COMMAND, self._on_cmd, HARNESS_QOS)
-        n.create_subscription(String, services.CONTACT_STATE, self._on_contact, HARNESS_QOS)
-        n.create_subscription(JointState, contract.OBSERVATION, self._on_obs, HARNESS_QOS)
-        n.create_subscription(PoseStamped, contract.PALM_POSE, self._on_palm, HARNESS_QOS)
+        n.create_subscription(JointState, contract.COMMAND, self._on_cmd, qos.WATCH_QOS)
+        n.create_subscription(String, services.CONTACT_STATE, self._on_contact, qos.WATCH_QOS)
+        n.create_subscription(JointState, contract.OBSERVATION, self._on_obs, qos.WATCH_QOS)
+        n.create_subscription(PoseStamped, contract.PALM_POSE, self._on_palm, qos.WATCH_QOS)
         n.create_subscription(JointState, contract.JOINT_STATES, self._on_js, qos.STATE_QOS)
 
     def _on_cmd(self, msg) -> None:
@@ -247,48 +238,17 @@ def _cloud_pair(stamp_ns: int, xyz=None):
     return [cv.cloud_to_msg(xyz, rgb, contract.WORLD_FRAME, st) for _ in contract.CAMERA_POINTS]
 
 
-def _publishers(client: StackClient):
-    from sensor_msgs.msg import JointState, PointCloud2
-    from std_msgs.msg import String
-
-    n = client.node
-    pubs = {
-        "clouds": [
-            n.create_publisher(PointCloud2, t, qos.SENSOR_QOS) for t in contract.CAMERA_POINTS
-        ],
-        "obs": n.create_publisher(JointState, contract.OBSERVATION, qos.OBSERVATION_QOS),
-        "cmd": n.create_publisher(JointState, contract.COMMAND, qos.COMMAND_QOS),
-        "layout": n.create_publisher(String, contract.OBSERVATION_LAYOUT, qos.LATCHED_QOS),
-        "info": n.create_publisher(String, services.OBJECT_INFO, qos.LATCHED_QOS),
-    }
-    # matched by the node that must get them: the harness's own subscriptions to observations
-    # and commands count too, and a message sent before the match is lost (volatile QoS)
-    deadline = time.monotonic() + GUARD_S
-    for p in [*pubs["clouds"], pubs["obs"], pubs["cmd"]]:
-        infos = n.get_subscriptions_info_by_topic(p.topic_name)
-        own = sum(i.node_name == n.get_name() for i in infos)
-        while p.get_subscription_count() < own + 1:
-            assert time.monotonic() < deadline, f"no node subscribes to {p.topic_name}"
-            time.sleep(0.05)
-    return pubs
-
-
 def _send_clouds(pubs: dict, msgs) -> None:
     for pub, msg in zip(pubs["clouds"], msgs, strict=False):
         pub.publish(msg)
         time.sleep(0.05)  # clouds are best effort, depth 2: no burst
 
 
-def _destroy(client: StackClient, pubs: dict) -> None:
-    for p in [*pubs["clouds"], pubs["obs"], pubs["cmd"], pubs["layout"], pubs["info"]]:
-        client.node.destroy_publisher(p)
-
-
 # --- items 1, 2, 5: stamps ahead of / behind the clock, head of line -------------------------
 def test_pair_stamped_just_after_the_newest_tick_blocks_nothing(stack) -> None:
     """Item 1: a valid pair stamped 1 ms after the newest tick (4 tries)."""
     s, client, h = stack
-    pubs = _publishers(client)
+    pubs = client.input_publishers(GUARD_S)
     reasons = ("inexact_joint_state", "late_cloud", "no_joint_state")
 
     def handled() -> int:  # paired with the newest older joint state, or dropped as late
@@ -312,14 +272,14 @@ def test_pair_stamped_just_after_the_newest_tick_blocks_nothing(stack) -> None:
                     time.sleep(0.1)
         s.alive()
     finally:
-        _destroy(client, pubs)
+        client.destroy_publishers(pubs)
 
 
 def test_stamps_far_ahead_and_behind_are_dropped_and_counted(stack) -> None:
     """Items 2 and 5: a cloud pair, an observation and a command stamped 1e6 s ahead; a cloud
     pair and a command 1 s behind the simulator's clock (the same episode)."""
     s, client, h = stack
-    pubs = _publishers(client)
+    pubs = client.input_publishers(GUARD_S)
     try:
         h.wait(lambda: h.sim_ns() >= 1.2e9, "1.2 s of sim time")
         before = {
@@ -350,7 +310,7 @@ def test_stamps_far_ahead_and_behind_are_dropped_and_counted(stack) -> None:
         h.keeps_answering(now)
         s.alive()
     finally:
-        _destroy(client, pubs)
+        client.destroy_publishers(pubs)
 
 
 # --- item 4: foreign layout, future episode start --------------------------------------------
@@ -358,7 +318,7 @@ def test_foreign_layout_and_future_episode_info_disable_nothing(stack) -> None:
     from std_msgs.msg import String
 
     s, client, h = stack
-    pubs = _publishers(client)
+    pubs = client.input_publishers(GUARD_S)
     try:
         b_layout = dropped(client, "policy_node", "foreign_layout")
         b_info = dropped(client, "perception_node", "future_episode_info")
@@ -374,7 +334,7 @@ def test_foreign_layout_and_future_episode_info_disable_nothing(stack) -> None:
         h.keeps_answering(h.sim_ns())
         s.alive()
     finally:
-        _destroy(client, pubs)
+        client.destroy_publishers(pubs)
 
 
 # --- item 7: values beyond float32 -----------------------------------------------------------
@@ -382,7 +342,7 @@ def test_values_beyond_float32_are_refused_after_the_cast(stack) -> None:
     from sensor_msgs.msg import PointField
 
     s, client, h = stack
-    pubs = _publishers(client)
+    pubs = client.input_publishers(GUARD_S)
     try:
         b_cloud = dropped(client, "perception_node", "bad_cloud")
         b_obs = dropped(client, "policy_node", "bad_observation")
@@ -417,7 +377,7 @@ def test_values_beyond_float32_are_refused_after_the_cast(stack) -> None:
         h.keeps_answering(now)
         s.alive()
     finally:
-        _destroy(client, pubs)
+        client.destroy_publishers(pubs)
 
 
 # --- items 5, 6 and restarts: a dead partner, then the same node restarted -------------------

@@ -492,6 +492,43 @@ class StackClient:
             time.sleep(0.01)
         return None
 
+    def input_publishers(self, guard: float = 60.0) -> dict:
+        """Publishers on the stack's input topics, as a foreign node would have them (the
+        hostile tests and the soak inject through these): "clouds" (one per camera), "obs",
+        "cmd", "layout", "info". Returned once the node that must get each stream has matched
+        it: this client's own subscriptions count in a publisher's match count too, and a
+        message sent before the match is lost (volatile durability)."""
+        from sensor_msgs.msg import JointState, PointCloud2
+        from std_msgs.msg import String
+
+        from grasp_msgs_py import qos
+
+        n, r = self.node, self.topic
+        pubs = {
+            "clouds": [
+                n.create_publisher(PointCloud2, r(t), qos.SENSOR_QOS)
+                for t in contract.CAMERA_POINTS
+            ],
+            "obs": n.create_publisher(JointState, r(contract.OBSERVATION), qos.OBSERVATION_QOS),
+            "cmd": n.create_publisher(JointState, r(contract.COMMAND), qos.COMMAND_QOS),
+            "layout": n.create_publisher(String, r(contract.OBSERVATION_LAYOUT), qos.LATCHED_QOS),
+            "info": n.create_publisher(String, r(services.OBJECT_INFO), qos.LATCHED_QOS),
+        }
+        deadline = time.monotonic() + guard
+        for p in [*pubs["clouds"], pubs["obs"], pubs["cmd"]]:
+            infos = n.get_subscriptions_info_by_topic(p.topic_name)
+            own = sum(i.node_name == n.get_name() for i in infos)
+            while p.get_subscription_count() < own + 1:
+                if time.monotonic() > deadline:
+                    raise StackError(f"no node of the stack subscribes to {p.topic_name}")
+                time.sleep(0.05)
+        return pubs
+
+    def destroy_publishers(self, pubs: dict) -> None:
+        """Destroy what input_publishers() made."""
+        for p in [*pubs["clouds"], pubs["obs"], pubs["cmd"], pubs["layout"], pubs["info"]]:
+            self.node.destroy_publisher(p)
+
     def timeline(self) -> list[Event]:
         with self._lock:
             return sorted(self.events, key=lambda e: e.t)

@@ -60,6 +60,16 @@ STATE_QOS = QoSProfile(
     durability=DurabilityPolicy.VOLATILE,
 )
 
+# Observers that must see every message of a reliable stream (the hostile tests' harness, the
+# soak's watch): a deep reader history, so that a process starved of CPU for a while (node
+# start-ups on two cores) does not lose a command and take its cloud for an unanswered one.
+WATCH_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=5000,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.VOLATILE,
+)
+
 # /clock: only the newest time matters; rclpy's TimeSource subscribes best effort, depth 1.
 CLOCK_QOS = QoSProfile(
     history=HistoryPolicy.KEEP_LAST,
