@@ -21,7 +21,7 @@ import numpy as np
 
 from grasp_learning.env import GraspVecEnv
 from grasp_learning.evaluate import load_env_config, resolve_objects
-from grasp_learning.trial import TASKS, prepare_trials
+from grasp_learning.trial import REACTIVE, TASKS, prepare_trials
 from grasp_msgs_py import hand, obs_layout
 from grasp_policy_node.policy import LearnedPolicy, read_card
 
@@ -29,7 +29,7 @@ from grasp_policy_node.policy import LearnedPolicy, read_card
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("object", help="a YCB name, cube, or a mesh/variant as grasp_eval takes")
-    ap.add_argument("task", choices=[t for t in TASKS if t != "reactive"])
+    ap.add_argument("task", choices=[t for t in TASKS if t != REACTIVE])
     ap.add_argument("index", type=int, help="trial index (the seed is fixed by it)")
     ap.add_argument("--model", default="models/ppo_grasp")
     ap.add_argument("--trials", type=int, default=10, help="the batch, as grasp_eval --trials")

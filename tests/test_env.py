@@ -87,7 +87,6 @@ def test_truncation_after_8_seconds_and_auto_reset(specs):
 def test_lift_phase_raises_the_wrist_like_the_lift_test(specs):
     """After the interaction the wrist rises at LIFT_SPEED to LIFT_HEIGHT; an object the open
     hand never touched stays on the ground, so `carried` decays with the hand's rise."""
-    from grasp_msgs_py import hand
     from grasp_sim_node import lift
 
     cfg = EnvConfig(
@@ -113,9 +112,9 @@ def test_lift_phase_raises_the_wrist_like_the_lift_test(specs):
     assert trunc.all() and infos[0]["episode"]["l"] == cfg.max_steps + cfg.lift_steps
     assert (env.steps == 0).all() and env.sim.vz[0] == 0.0  # auto-reset: hand home, no lift
     rises = np.array(rises[:-1])  # the last step's state is the next episode's (auto-reset)
-    steps_up = int(np.ceil(lift.LIFT_HEIGHT / (hand.LIFT_SPEED * dt)))
+    steps_up = int(np.ceil(lift.LIFT_HEIGHT / (lift.LIFT_SPEED * dt)))
     assert rises[-1] == pytest.approx(lift.LIFT_HEIGHT, abs=3e-3)  # the servo's lag
-    assert rises[steps_up // 2] == pytest.approx(hand.LIFT_SPEED * dt * steps_up / 2, abs=6e-3)
+    assert rises[steps_up // 2] == pytest.approx(lift.LIFT_SPEED * dt * steps_up / 2, abs=6e-3)
     big = rises > 0.03
     assert big.any() and max(np.array(carried[:-1])[big]) < np.exp(-2.0)
 

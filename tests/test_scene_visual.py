@@ -6,8 +6,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from grasp_policy_node.baseline import BaselineController
 from grasp_sim_node import objects, render, scene
-from grasp_sim_node.baseline import BaselineController
 from grasp_sim_node.sim import RAY_GROUPS, GraspSim
 
 STATE = ("qpos", "qvel", "act", "sensordata", "actuator_force")

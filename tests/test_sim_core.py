@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 
 from grasp_msgs_py import hand
+from grasp_policy_node.baseline import BaselineController, BaselineParams
 from grasp_sim_node import lift, objects, placement, scene
 from grasp_sim_node import sim as simmod
-from grasp_sim_node.baseline import BaselineController, BaselineParams
 from grasp_sim_node.sim import GraspSim
 
 
@@ -381,9 +381,9 @@ def test_baseline_defaults_are_the_committed_grid_search_best():
     import json
     from pathlib import Path
 
-    import grasp_sim_node
+    from grasp_policy_node import baseline
 
-    path = Path(grasp_sim_node.__file__).parent / "data" / "baseline_search.json"
+    path = Path(baseline.__file__).parent / "data" / "baseline_search.json"
     best = json.loads(path.read_text())["best"]
     p = BaselineParams()
     assert (p.threshold, p.torque) == (best["threshold"], best["torque"])

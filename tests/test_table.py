@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from grasp_learning import report, table, trial
-from grasp_sim_node.baseline import BaselineController, BaselineParams
+from grasp_policy_node.baseline import BaselineController, BaselineParams
 
 ROWS = "static,baseline_restart_reactive"
 OBJECT = "cube"

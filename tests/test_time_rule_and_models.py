@@ -223,3 +223,21 @@ def test_help_does_not_start_a_node(capsys) -> None:
     assert "sim_node: doc" in capsys.readouterr().out
     assert not nodekit.help_requested(["sim_node", "--ros-args", "-h"], "doc", "f")
     assert not nodekit.help_requested(["sim_node"], "doc", "f")
+
+
+# --- the action filter a node runs a policy with ---------------------------------------------
+def test_action_cutoff_comes_from_the_model_card() -> None:
+    from grasp_policy_node.action_filter import DEFAULT_CUTOFF_HZ, cutoff_for
+
+    card = {"config": {"env": {"action_cutoff_hz": 4.0}}}
+    assert cutoff_for(0.0, card) == (4.0, None)  # the parameter's default: what training used
+    assert cutoff_for(0.0, None) == (DEFAULT_CUTOFF_HZ, None)  # the scripted baseline
+    hz, why = cutoff_for(2.0, card)  # the user's choice stands, with a warning
+    assert hz == 2.0 and "trained with a 4 Hz action filter" in why
+    assert cutoff_for(4.0, card) == (4.0, None)
+    for bad in ("fast", -1.0, float("nan"), None):  # a card's unusable value: the default
+        assert cutoff_for(0.0, {"config": {"env": {"action_cutoff_hz": bad}}})[0] == (
+            DEFAULT_CUTOFF_HZ
+        )
+    shipped = json.loads((REPO / "models" / "ppo_grasp" / "policy.json").read_text())
+    assert cutoff_for(0.0, shipped)[0] == shipped["config"]["env"]["action_cutoff_hz"]

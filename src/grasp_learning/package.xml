@@ -21,7 +21,8 @@
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-tqdm</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
-  <!-- without rosdep keys, from requirements.txt (pip): torch, stable-baselines3, gymnasium, tensorboard, safetensors -->
+  <!-- without rosdep keys, from requirements.txt (pip): torch, stable-baselines3, gymnasium, tensorboard, safetensors,
+       ray (grasp_study) -->
 
   <test_depend>python3-pytest</test_depend>
 

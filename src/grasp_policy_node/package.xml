@@ -3,11 +3,12 @@
 <package format="3">
   <name>grasp_policy_node</name>
   <version>0.1.0</version>
-  <description>Policy node: runs the trained grasp policy on perception output and commands the hand; includes a disturbance-injection example.</description>
+  <description>Policy node: runs the trained grasp policy (or the scripted baseline) on perception output and commands the hand; includes a disturbance-injection example.</description>
   <maintainer email="grasp@example.com">Grasp stack team</maintainer>
   <license>Apache-2.0</license>
 
   <exec_depend>rclpy</exec_depend>
+  <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>builtin_interfaces</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>

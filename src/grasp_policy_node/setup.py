@@ -21,6 +21,8 @@ setup(
         include=[PACKAGE, PACKAGE + ".*"],
         exclude=["*.__pycache__", PACKAGE + ".data", PACKAGE + ".data.*"],
     ),
+    # committed grid search behind the scripted baseline's defaults (baseline_search)
+    package_data={PACKAGE: ["data/*.json"]},
     data_files=[
         ("share/ament_index/resource_index/packages", ["resource/" + PACKAGE]),
         ("share/" + PACKAGE, ["package.xml"]),

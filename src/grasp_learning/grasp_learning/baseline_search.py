@@ -1,6 +1,6 @@
 """Grid search of the scripted baseline's threshold and torque on the training objects.
 
-    baseline_search --trials 5 --out src/grasp_sim_node/grasp_sim_node/data/baseline_search.json
+    baseline_search --trials 5    # -> grasp_policy_node/grasp_policy_node/data/baseline_search.json
 
 Every (threshold, torque) pair runs the same static, noise-free trials (the trial runner's
 seeds) on each training object; the pair with the highest mean lift success (ties: the higher
@@ -21,13 +21,14 @@ import numpy as np
 
 from grasp_learning import trial
 from grasp_learning.config import default_config
+from grasp_policy_node.baseline import BaselineParams
 from grasp_policy_node.scripted import ScriptedPolicy
 from grasp_sim_node import objects
-from grasp_sim_node.baseline import BaselineParams
 
 THRESHOLDS = (0.01, 0.02, 0.03, 0.05)  # m
 TORQUES = (1.0, 1.6, 2.4)  # N m (2.4 is the motors' limit)
-DEFAULT_OUT = Path(__file__).resolve().parents[2] / "grasp_sim_node" / "grasp_sim_node" / "data"
+SRC = Path(__file__).resolve().parents[2]
+DEFAULT_OUT = SRC / "grasp_policy_node" / "grasp_policy_node" / "data"  # next to baseline.py
 
 
 def search(trials: int, thresholds=THRESHOLDS, torques=TORQUES, shake: bool = True) -> dict:

@@ -9,7 +9,9 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass, field
 
+from grasp_msgs_py import contract
 from grasp_msgs_py.actions import ActionScale
+from grasp_policy_node.action_filter import DEFAULT_CUTOFF_HZ
 
 # The paper's Eq. 1 weights [2, 1, 1, 2, 0.3] by term name (Eq. 2-6).
 PAPER_REWARD_SCALES = {
@@ -42,9 +44,9 @@ class EnvConfig:
     # lift test, the finger targets keep their last interaction values, the wrist only rises and
     # the policy's actions are ignored, so the phase scores the grasp the interaction ended with.
     lift_frozen: bool = False
-    n_substeps: int = 20  # 500 Hz PD substeps per policy step: 25 Hz policy
+    n_substeps: int = contract.N_SUBSTEPS  # PD substeps (PHYSICS_DT each) per policy step
     action: ActionScale = field(default_factory=ActionScale)
-    action_cutoff_hz: float = 2.76  # low-pass of the actions (alpha 0.5 at 25 Hz)
+    action_cutoff_hz: float = DEFAULT_CUTOFF_HZ  # low-pass of the actions (alpha 0.5 at 25 Hz)
     reward_scales: dict[str, float] = field(
         default_factory=lambda: {**PAPER_REWARD_SCALES, **EXTRA_REWARD_SCALES}
     )
@@ -62,7 +64,7 @@ class EnvConfig:
 
     @property
     def control_dt(self) -> float:
-        return 0.002 * self.n_substeps
+        return contract.PHYSICS_DT * self.n_substeps
 
     @property
     def max_steps(self) -> int:

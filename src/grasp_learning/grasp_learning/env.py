@@ -25,6 +25,7 @@ import numpy as np
 from grasp_learning import reward, schedule
 from grasp_learning.config import EnvConfig, default_config
 from grasp_msgs_py import actions, hand, obs_layout
+from grasp_msgs_py.services import CARRIED, CLOSE_FINGERS, NORMAL, SHALLOW_GRASP, SLIDE, STATIC
 from grasp_perception_node.noise import add_noise
 from grasp_perception_node.observation import Perception, PerceptionResult
 from grasp_perception_node.segmentation import rgb8
@@ -42,8 +43,8 @@ class EpisodeStart:
     """How an episode began (for logs, the trial runner and tests)."""
 
     obj: int
-    kind: str  # "normal", "close_fingers", "shallow_grasp"
-    motion: str  # "static", "slide", "carried"
+    kind: str  # one of services.INITIAL_STATES
+    motion: str  # one of services.MOTIONS
 
 
 class GraspVecEnv:
@@ -75,7 +76,7 @@ class GraspVecEnv:
         self.action_space = gym.spaces.Box(-1.0, 1.0, (actions.ACTION_SIZE,), np.float32)
         self.steps = np.zeros(n_envs, np.int64)
         self.returns = np.zeros(n_envs)
-        self.starts: list[EpisodeStart] = [EpisodeStart(0, "normal", "static")] * n_envs
+        self.starts: list[EpisodeStart] = [EpisodeStart(0, NORMAL, STATIC)] * n_envs
         self.last: PerceptionResult | None = None
         self.obs = np.zeros((n_envs, obs_layout.SIZE), np.float32)
         # wrist z and object centre-of-mass z when each env's lift phase began (nan: not begun)
@@ -113,23 +114,23 @@ class GraspVecEnv:
         obj = forced.get("obj", int(rng.integers(len(self.specs))))
         u = rng.uniform()
         if u < cfg.p_close_fingers:
-            kind = "close_fingers"
+            kind = CLOSE_FINGERS
         elif u < cfg.p_close_fingers + cfg.p_shallow_grasp:
-            kind = "shallow_grasp"
+            kind = SHALLOW_GRASP
         else:
-            kind = "normal"
+            kind = NORMAL
         kind = forced.get("kind", kind)
         u = rng.uniform()
         if u < cfg.p_slide:
-            motion = "slide"
+            motion = SLIDE
         elif u < cfg.p_slide + cfg.p_carried:
-            motion = "carried"
+            motion = CARRIED
         else:
-            motion = "static"
+            motion = STATIC
         motion = forced.get("motion", motion)
         spec = self.specs[obj]
         args: dict = {}
-        if kind == "normal":
+        if kind == NORMAL:
             p = forced.get("placement") or sample_placement(rng, spec, motion)
             args.update(obj_xy=p.xy, obj_yaw=p.yaw, obj_vel=p.velocity, carried_vel=p.carried)
         else:
@@ -265,8 +266,8 @@ class GraspVecEnv:
             self.lift_ref[begin, 0] = sim.wrist_q()[begin, 2]
             self.lift_ref[begin, 1] = sim.object_com()[begin, 2]
         dt = sim.control_dt
-        done = (self.steps[lifting] - self.cfg.max_steps) * hand.LIFT_SPEED * dt
-        sim.vz[lifting] = np.clip((lift.LIFT_HEIGHT - done) / dt, 0.0, hand.LIFT_SPEED)
+        done = (self.steps[lifting] - self.cfg.max_steps) * lift.LIFT_SPEED * dt
+        sim.vz[lifting] = np.clip((lift.LIFT_HEIGHT - done) / dt, 0.0, lift.LIFT_SPEED)
 
     def step(self, action: np.ndarray):
         """Returns obs (E, SIZE) float32, reward (E,), terminated (E,), truncated (E,), infos.

@@ -27,9 +27,7 @@ from pathlib import Path
 
 from grasp_learning import trial
 from grasp_learning.config import EnvConfig, default_config
-
-KEY_TASKS = ("close_fingers", "shallow_grasp")
-RECOVERY_TASKS = ("reactive",) + KEY_TASKS
+from grasp_msgs_py.services import KEY_STARTS
 
 
 def resolve_objects(items: list[str]) -> list:
@@ -119,12 +117,12 @@ def table(rows: list[dict], tests: list[str]) -> str:
         line = f"{task:14s} {'on' if noise else 'off':5s} {first['n']:4d}"
         line += "".join(f" {_pct(by[(task, noise, t)]['success_rate']):>7s}" for t in tests)
         rec = "-"
-        if task in RECOVERY_TASKS:
+        if task in trial.RECOVERY_TASKS:
             frac = first.get("recovered_fraction")
             mean = first.get("recovery_time_mean")
             rec = f"{'-' if mean is None else f'{mean:.2f}'} ({_pct(frac)} %)"
         clean = strict = "-"
-        if task in KEY_TASKS:
+        if task in KEY_STARTS:
             clean = _pct(first["clean_reopen_success"]) + " %"
             strict = _pct(first.get("recovered_without_any_outer_contact")) + " %"
         line += f" {rec:>23s} {clean:>12s} {strict:>15s}"

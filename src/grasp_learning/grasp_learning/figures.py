@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from grasp_learning import table, trial
+from grasp_msgs_py import contract
 
 W, H = 640, 480
 
@@ -217,7 +218,7 @@ def _strip(meta, records, out: Path, row: str, title: str, n: int = 6) -> dict:
         return {"note": f"no {row} noise-free lift trial stored"}
     rec = pool[0]
     e = meta["identity"]["indices"].index(rec["index"])
-    dt = meta["env_config"]["n_substeps"] * 0.002
+    dt = meta["env_config"]["n_substeps"] * contract.PHYSICS_DT
     end = (rec.get("secured_at") or rec.get("interaction_s") or 4.0) + 0.4
     end = min(end, rec.get("interaction_s") or end)
     steps = sorted({max(0, int(round(t / dt)) - 1) for t in np.linspace(dt, end, n)})

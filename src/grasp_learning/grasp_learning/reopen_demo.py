@@ -38,6 +38,7 @@ import numpy as np
 import torch
 
 from grasp_msgs_py import actions
+from grasp_msgs_py.services import CLOSE_FINGERS, NORMAL
 
 
 @dataclass
@@ -122,9 +123,9 @@ def collect(
         steps = env.steps.copy()
         kinds = np.array([s.kind for s in env.starts])
         fresh = steps == 0
-        armed[fresh] = (kinds[fresh] == "normal") & (rng.random(int(fresh.sum())) < dc.p_push)
+        armed[fresh] = (kinds[fresh] == NORMAL) & (rng.random(int(fresh.sum())) < dc.p_push)
         acting = steps < env.cfg.max_steps  # the frozen lift phase ignores actions
-        is_demo = (kinds == "close_fingers") & (steps < dc.backoff_steps)
+        is_demo = (kinds == CLOSE_FINGERS) & (steps < dc.backoff_steps)
         label = _mean(policy.actor, policy, obs)
         label[is_demo] = backoff_action(int(is_demo.sum()))
         xs.append(obs[acting])

@@ -527,7 +527,7 @@ def render_markdown(
     if bs:
         L.append(
             f"- Baseline search behind it: `{bs.get('command')}` on {bs.get('objects')}, best "
-            f"{json.dumps(bs.get('best'))} (`grasp_sim_node/data/baseline_search.json`; rerun "
+            f"{json.dumps(bs.get('best'))} (`grasp_policy_node/data/baseline_search.json`; rerun "
             "`baseline_search` whenever the simulator changes)."
         )
     L.append(f"- Objects: {', '.join(o['name'] for o in ident['objects'])}.")

@@ -51,6 +51,7 @@ import numpy as np
 from grasp_learning.config import EXTRA_REWARD_SCALES, PAPER_REWARD_SCALES
 from grasp_learning.stats import wilson
 from grasp_learning.trial import ABLATION
+from grasp_msgs_py.services import KEY_STARTS, STATIC
 
 REPO = Path(__file__).resolve().parents[3]
 RECIPE = REPO / "configs" / "grasp.json"
@@ -181,8 +182,8 @@ PAPER_TABLE_II: dict[str, tuple[bool, bool, bool, bool]] = {
 
 
 # ----------------------------------------------------------------------------- the criteria
-START_KINDS = ("static", "close_fingers", "shallow_grasp")  # the trial runner's start tasks
-KEY_KINDS = ("close_fingers", "shallow_grasp")
+START_KINDS = (STATIC, *KEY_STARTS)  # the trial runner's start tasks
+KEY_KINDS = KEY_STARTS
 REACH_DISTANCE = 0.02  # m: key points this close to the object's surface count as reached
 
 

@@ -60,7 +60,7 @@ class Row:
 
     @property
     def recovery(self) -> bool:
-        return self.task in ("reactive", "close_fingers", "shallow_grasp")
+        return self.task in trial.RECOVERY_TASKS
 
 
 ROWS: tuple[Row, ...] = (
@@ -187,8 +187,8 @@ def make_policy(row: Row, ctx: Context, n: int):
         if ctx.model not in _POLICIES:
             _POLICIES[ctx.model] = LearnedPolicy(ctx.model)
         return _POLICIES[ctx.model]
+    from grasp_policy_node.baseline import BaselineParams
     from grasp_policy_node.scripted import ScriptedPolicy
-    from grasp_sim_node.baseline import BaselineParams
 
     params = BaselineParams(**{**ctx.baseline, "restart": row.policy == "baseline_restart"})
     return ScriptedPolicy(n, params, scale=cfg.action)
@@ -301,7 +301,7 @@ def machine_probe(repeats: int) -> dict:
 
 def baseline_search_record() -> dict | None:
     """The committed grid search behind `BaselineParams` (its best pair, command, objects)."""
-    from grasp_sim_node import baseline
+    from grasp_policy_node import baseline
 
     path = Path(baseline.__file__).parent / "data" / "baseline_search.json"
     try:
@@ -435,8 +435,8 @@ def main(argv: list[str] | None = None) -> int:
         ap.error("--workers must be >= 1")
 
     from grasp_learning.evaluate import load_env_config, resolve_objects
+    from grasp_policy_node.baseline import BaselineParams
     from grasp_policy_node.policy import PolicyLoadError, read_card
-    from grasp_sim_node.baseline import BaselineParams
     from grasp_sim_node.objects import MeshError
 
     try:

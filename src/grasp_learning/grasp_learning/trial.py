@@ -43,12 +43,15 @@ import numpy as np
 from grasp_learning.config import EnvConfig, default_config
 from grasp_learning.env import GraspVecEnv
 from grasp_msgs_py import hand
+from grasp_msgs_py.services import KEY_STARTS, MOTIONS, NORMAL, STATIC
 from grasp_sim_node import lift
 from grasp_sim_node.grasp_state import SECURE_HOLD, SECURE_SPEED, relative_speed, secured_contacts
 from grasp_sim_node.object_spec import ObjectSpec
 from grasp_sim_node.reactive import REACTIVE_DISTANCE, REACTIVE_SPEED, hand_object_distance
 
-TASKS = ("static", "slide", "carried", "reactive", "close_fingers", "shallow_grasp")
+REACTIVE = "reactive"  # a normal static start whose object is pushed as the hand comes near
+TASKS = (*MOTIONS, REACTIVE, *KEY_STARTS)  # a normal start of each motion, the push, key starts
+RECOVERY_TASKS = (REACTIVE, *KEY_STARTS)  # the tasks with a failure event to recover from
 NOISE_SIGMA = 0.01  # m, Eq. 7
 REOPENED_ANGLE = 0.5  # rad: every proximal joint below it, the hand has reopened (29 deg)
 _PROX = [hand.FINGER_JOINTS.index(f"{f}_prox") for f in hand.FINGERS]
@@ -171,8 +174,8 @@ def reactive_push(env: GraspVecEnv, armed: np.ndarray, rngs) -> np.ndarray:
 def prepare_trials(env: GraspVecEnv, obj_name: str, task: str, indices: list[int]) -> list[int]:
     """Give row r of `env` (one object, obj 0) the start and random stream of trial indices[r]
     of `task`, for its next reset; returns the seeds."""
-    kind = task if task in ("close_fingers", "shallow_grasp") else "normal"
-    motion = task if task in ("slide", "carried") else "static"
+    kind = task if task in KEY_STARTS else NORMAL
+    motion = task if task in MOTIONS else STATIC
     seeds = [trial_seed(obj_name, task, i) for i in indices]
     for e, s in enumerate(seeds):
         env.rngs[e] = np.random.default_rng(s)
@@ -215,8 +218,8 @@ def run_trials(
     track = GraspTracker(
         n,
         dt,
-        failure_at_start=task in ("close_fingers", "shallow_grasp"),
-        needs_failure=task == "reactive",
+        failure_at_start=task in KEY_STARTS,
+        needs_failure=task == REACTIVE,
     )
     pushed = np.zeros(n, bool)
     push_rng = [np.random.default_rng([s, 1]) for s in seeds]
@@ -237,7 +240,7 @@ def run_trials(
         first_contact[active & (c.geom_counts.sum(1) > 0) & np.isnan(first_contact)] = t
         ok = secured_contacts(c.inner_parts) & (relative_speed(env.sim) < SECURE_SPEED) & active
         track.update(t, ok, c.outer & active, env.sim.finger_q()[:, _PROX])
-        if task == "reactive" and (~pushed & active).any():
+        if task == REACTIVE and (~pushed & active).any():
             for e in reactive_push(env, ~pushed & active, push_rng):
                 pushed[e] = True
                 track.failure(e, t)

@@ -102,10 +102,14 @@ COMMAND_LIMIT = 1.0  # command positions are normalised actions in [-1, 1]
 # advances on them and the watchdog, not the hold, decides how long the wrist stays still
 HOLD_FRAME = "hold"
 
+# --- timing: the one definition of the physics step, the substeps and the policy rate --------
+PHYSICS_DT = 0.002  # s: MuJoCo's timestep (the scene's MJCF), the PD layer's 500 Hz
+N_SUBSTEPS = 20  # physics steps per control period (default of SimConfig and EnvConfig)
+
 # --- rates (Hz) ------------------------------------------------------------------------------
-CLOUD_RATE_HZ = 25.0  # depth cameras; one cloud per policy step
+POLICY_RATE_HZ = 1.0 / (PHYSICS_DT * N_SUBSTEPS)  # 25 Hz: one command per cloud
+CLOUD_RATE_HZ = POLICY_RATE_HZ  # depth cameras; one cloud per policy step
 JOINT_STATE_RATE_HZ = 100.0  # joint states and palm/object poses
-POLICY_RATE_HZ = 25.0  # one command per cloud
 CLOCK_RATE_HZ = 100.0  # /clock granularity: 10 ms, fine enough for 25 Hz timers on sim time
 
 # --- DDS environment -------------------------------------------------------------------------

@@ -79,9 +79,15 @@ FINGER_MOTORS = ("spread", "f1", "f2", "f3")  # targets: spread angle, proximal 
 WRIST_MOTORS = ("vx", "vy", "vz", "wyaw")  # palm-frame planar velocities, lift rate, yaw rate
 TAU_MAX = np.array([2.0, 2.4, 2.4, 2.4])  # N m per finger motor (spread, f1, f2, f3)
 QDOT_MAX = np.array([2.0 * math.pi, 2.44, 2.44, 2.44])  # rad/s: spread 0.5 s, flexion 1 s
+# the joint each finger motor drives (FINGER_MOTORS order): on /joint_states their efforts are
+# the four motors' torques, their velocities the motors' speeds
+MOTOR_JOINTS = ("f1_spread", "f1_prox", "f2_prox", "f3_prox")
+# PD servo of each finger's flexion tendon (N m/rad, N m s/rad on the tendon angle, proximal +
+# distal): the simulator's finger motors (tuned with scene.py's other gains for dt = 2 ms), and
+# the scripted baseline's torque -> setpoint offset (torque / FINGER_KP beyond the tendon angle)
+FINGER_KP, FINGER_KV = 8.0, 0.12
 WRIST_VMAX = 1.7  # m/s, Franka Cartesian translation limit
 WRIST_WMAX = 2.5  # rad/s, Franka Cartesian rotation limit
-LIFT_SPEED = 0.1  # m/s, the lift test's rate
 
 
 @dataclass(frozen=True)

@@ -61,13 +61,19 @@ MAX_PUSH = 5.0  # m/s: velocity change of a push
 MAX_FORCE = 100.0  # N
 MAX_DURATION = 5.0  # s
 TELEPORT_BOX = ((-0.5, 1.0), (-0.8, 0.8), (0.0, 1.0))  # m, x, y, z of the object's body origin
-MOTIONS = ("static", "slide", "carried")
-INITIAL_STATES = ("normal", "close_fingers", "shallow_grasp")
+# Object motions and episode starts: the one definition of their names, for the simulator, the
+# learning environment and the trial runner (whose tasks, grasp_learning.trial.TASKS, are built
+# from them) as for this service.
+STATIC, SLIDE, CARRIED = "static", "slide", "carried"
+MOTIONS = (STATIC, SLIDE, CARRIED)
+NORMAL, CLOSE_FINGERS, SHALLOW_GRASP = "normal", "close_fingers", "shallow_grasp"
+KEY_STARTS = (CLOSE_FINGERS, SHALLOW_GRASP)  # the paper's key initial states (III-F)
+INITIAL_STATES = (NORMAL, *KEY_STARTS)
 DISTURB_KINDS = ("push", "force", "teleport")
 FRAMES = ("world", "palm")  # of a disturbance's vector
 MAX_WITHIN = 0.5  # m: the largest trigger distance of an armed push
 LIFT_TESTS = ("lift", "shake")
-MESH_SUFFIXES = (".stl", ".obj")  # what grasp_sim_node.objects.load_object reads
+MESH_SUFFIXES = (".stl", ".obj")  # the mesh files grasp_sim_node.objects reads (one definition)
 
 
 class RequestError(ValueError):
@@ -207,7 +213,7 @@ RESET_ARGS: tuple[Arg, ...] = (
         0,
         2**63 - 1,
     ),
-    Arg("motion", "str", "object motion", "static", MOTIONS),
+    Arg("motion", "str", "object motion", STATIC, MOTIONS),
     Arg(
         "velocity",
         "vector",
@@ -217,7 +223,7 @@ RESET_ARGS: tuple[Arg, ...] = (
         lengths=(2,),
         norm_max=MAX_OBJECT_SPEED,
     ),
-    Arg("initial_state", "str", "episode start", "normal", INITIAL_STATES),
+    Arg("initial_state", "str", "episode start", NORMAL, INITIAL_STATES),
 )
 
 
@@ -228,9 +234,9 @@ class ResetRequest:
     y: float | None = None
     yaw: float | None = None
     seed: int | None = None
-    motion: str = "static"
+    motion: str = STATIC
     velocity: list[float] | None = None
-    initial_state: str = "normal"
+    initial_state: str = NORMAL
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -252,17 +258,17 @@ def parse_reset(args: Mapping[str, Any]) -> ResetRequest:
             )
         if not os.path.isfile(req.object):
             raise RequestError(f"object={req.object!r}: no such mesh file")
-    if req.initial_state != "normal":
+    if req.initial_state != NORMAL:
         given = [k for k in ("x", "y", "yaw", "velocity") if getattr(req, k) is not None]
         if given:
             raise RequestError(
                 f"initial_state={req.initial_state} places the hand and object itself; "
                 f"drop {', '.join(given)}"
             )
-        if req.motion != "static":
-            raise RequestError(f"initial_state={req.initial_state} needs motion=static")
-    if req.motion == "static" and req.velocity is not None:
-        raise RequestError("velocity needs motion=slide or motion=carried")
+        if req.motion != STATIC:
+            raise RequestError(f"initial_state={req.initial_state} needs motion={STATIC}")
+    if req.motion == STATIC and req.velocity is not None:
+        raise RequestError(f"velocity needs motion={SLIDE} or motion={CARRIED}")
     return req
 
 

@@ -11,7 +11,9 @@ import math
 
 import numpy as np
 
-DEFAULT_RATE_HZ = 25.0  # policy / observation rate the defaults below are chosen for
+from grasp_msgs_py import contract
+
+DEFAULT_RATE_HZ = contract.POLICY_RATE_HZ  # policy / observation rate the defaults below suit
 # Cut-offs (Hz) at DEFAULT_RATE_HZ. The paper gives no numbers; it filters proprioception only
 # to remove jitter, and its encoders are clean (IV-F). 10 Hz sits just below the 12.5 Hz
 # Nyquist limit: it damps sample-to-sample chatter of contact torques while lagging by only

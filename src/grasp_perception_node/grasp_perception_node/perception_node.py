@@ -53,11 +53,10 @@ from grasp_perception_node.filters import DEFAULT_CUTOFFS
 from grasp_perception_node.observation import Perception
 from grasp_perception_node.segmentation import COLOR_TOL, rgb8
 
-MOTOR_JOINTS = ("f1_spread", "f1_prox", "f2_prox", "f3_prox")  # efforts = finger motor torques
 _JS_INDEX = {n: i for i, n in enumerate(hand.ALL_JOINTS)}
 _FINGER = [_JS_INDEX[n] for n in hand.FINGER_JOINTS]
 _WRIST = [_JS_INDEX[n] for n in hand.WRIST_JOINTS]
-_MOTOR = [_JS_INDEX[n] for n in MOTOR_JOINTS]
+_MOTOR = [_JS_INDEX[n] for n in hand.MOTOR_JOINTS]  # efforts = finger motor torques
 MAX_PENDING = 8  # unpaired cloud instants kept
 JS_HISTORY = 64  # joint states kept for pairing (0.64 s at 100 Hz)
 

@@ -8,7 +8,7 @@ policy_node:
     obs_timeout_s: 0.2           # no observation for this long (sim s) -> hold still
     stamp_tolerance_s: 0.2       # time rule: stamps further ahead of/behind /clock are dropped
     hold_rate_hz: 25.0
-    action_cutoff_hz: 2.76       # the action filter of training (alpha 0.5 at 25 Hz)
+    action_cutoff_hz: 0.0        # 0: the model card's (the filter the policy was trained with)
     action_rate_hz: 25.0
     stats_period_s: 2.0
     log_throttle_s: 2.0

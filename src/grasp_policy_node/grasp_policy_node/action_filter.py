@@ -11,11 +11,35 @@ from __future__ import annotations
 
 import numpy as np
 
+from grasp_msgs_py import contract
 from grasp_msgs_py.actions import ACTION_SIZE
 from grasp_perception_node.filters import LowPass
 
-DEFAULT_RATE_HZ = 25.0
+DEFAULT_RATE_HZ = contract.POLICY_RATE_HZ
 DEFAULT_CUTOFF_HZ = 2.76  # alpha = 1 - exp(-2 pi 2.76 / 25) = 0.50
+
+
+def cutoff_for(param_hz: float, card: dict | None) -> tuple[float, str | None]:
+    """The cut-off a node runs a policy's filter at, and a warning when it is not the one the
+    policy was trained with: `param_hz` > 0 is the user's choice; 0 takes the model card's
+    (`config.env.action_cutoff_hz`, what training filtered with), else DEFAULT_CUTOFF_HZ (the
+    scripted baseline, or a card that does not record one)."""
+    env = (((card or {}).get("config") or {}).get("env")) or {}
+    trained = env.get("action_cutoff_hz")
+    try:
+        trained = float(trained) if trained is not None else None
+    except (TypeError, ValueError):
+        trained = None
+    if trained is not None and not (np.isfinite(trained) and trained > 0):
+        trained = None
+    if param_hz > 0:
+        if trained is not None and abs(param_hz - trained) > 1e-9:
+            return param_hz, (
+                f"action_cutoff_hz={param_hz:g} Hz, but the policy was trained with a "
+                f"{trained:g} Hz action filter"
+            )
+        return param_hz, None
+    return (trained if trained is not None else DEFAULT_CUTOFF_HZ), None
 
 
 class ActionFilter:

@@ -51,7 +51,7 @@ from std_msgs.msg import String
 from grasp_msgs_py import actions, contract, nodekit, obs_layout, qos, services, stopping, time_rule
 from grasp_msgs_py import convert as cv
 from grasp_msgs_py.nodekit import relative
-from grasp_policy_node.action_filter import DEFAULT_CUTOFF_HZ, ActionFilter
+from grasp_policy_node.action_filter import DEFAULT_CUTOFF_HZ, ActionFilter, cutoff_for
 
 POLICIES = ("learned", "scripted")
 
@@ -118,8 +118,8 @@ def make_policy(
                 f"cannot load the learned policy: {e}; falling back to the scripted "
                 "baseline (fallback_scripted is true)"
             )
+    from grasp_policy_node.baseline import BaselineParams
     from grasp_policy_node.scripted import ScriptedPolicy
-    from grasp_sim_node.baseline import BaselineParams
 
     params = BaselineParams(**(scripted or {}))
     return ScriptedPolicy(1, params), (
@@ -174,8 +174,13 @@ class PolicyNode(Node):
         )
         p(
             "action_cutoff_hz",
-            DEFAULT_CUTOFF_HZ,
-            _descriptor("low-pass cut-off of the actions (as in training)", 0.01, 1000.0),
+            0.0,
+            _descriptor(
+                "low-pass cut-off of the actions (Hz); 0: the model card's, the filter the "
+                f"policy was trained with ({DEFAULT_CUTOFF_HZ:g} Hz for the scripted baseline)",
+                0.0,
+                1000.0,
+            ),
         )
         p(
             "action_rate_hz",
@@ -184,7 +189,7 @@ class PolicyNode(Node):
                 "rate the action filter is discretised for (= the observation rate)", 0.1, 1000.0
             ),
         )
-        from grasp_sim_node.baseline import BaselineParams
+        from grasp_policy_node.baseline import BaselineParams
 
         base = BaselineParams()
         p(
@@ -213,7 +218,10 @@ class PolicyNode(Node):
             self.get_logger(),
             {"threshold": float(g("scripted_threshold")), "torque": float(g("scripted_torque"))},
         )
-        self.filter = ActionFilter(1, float(g("action_cutoff_hz")), float(g("action_rate_hz")))
+        cutoff, why = cutoff_for(float(g("action_cutoff_hz")), getattr(self.policy, "card", None))
+        if why:
+            self.get_logger().warning(why)
+        self.filter = ActionFilter(1, cutoff, float(g("action_rate_hz")))
         self.obs_timeout_ns = int(float(g("obs_timeout_s")) * 1e9)
         self.tol_ns = int(float(g("stamp_tolerance_s")) * 1e9)
         self.timeline = time_rule.Timeline(self.tol_ns)

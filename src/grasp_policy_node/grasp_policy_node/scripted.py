@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 
 from grasp_msgs_py import actions, obs_layout
-from grasp_sim_node.baseline import BaselineController, BaselineParams
+from grasp_policy_node.baseline import BaselineController, BaselineParams
 
 S = obs_layout.SLICES
 

@@ -13,6 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from grasp_msgs_py import hand
+from grasp_msgs_py.services import CLOSE_FINGERS, SHALLOW_GRASP
 from grasp_sim_node.object_spec import ObjectSpec
 from grasp_sim_node.placement import footprint_radius
 from grasp_sim_node.sim import GraspSim
@@ -25,7 +26,7 @@ SHALLOW_TARGET = np.radians(100.0)  # proximal target while closing on the objec
 
 @dataclass
 class KeyStart:
-    kind: str  # "close_fingers" or "shallow_grasp"
+    kind: str  # one of services.KEY_STARTS: CLOSE_FINGERS or SHALLOW_GRASP
     wrist: np.ndarray  # (4,) wrist joint offsets from home
     finger_q: np.ndarray  # (8,)
     obj_xy: np.ndarray  # (2,) world
@@ -78,7 +79,7 @@ def close_fingers(rng: np.random.Generator, spec: ObjectSpec) -> KeyStart:
     side = rng.choice([-1.0, 1.0]) * rng.uniform(0.02, 0.05)
     center_palm = np.array([finger_front(q) + gap + r, side])
     return KeyStart(
-        "close_fingers",
+        CLOSE_FINGERS,
         wrist,
         q,
         _palm_to_world(wrist, center_palm),
@@ -111,7 +112,7 @@ def shallow_grasp(rng: np.random.Generator, spec: ObjectSpec) -> KeyStart:
     center_palm = np.array([x, rng.uniform(-0.005, 0.005)])
     targets = np.array([0.0, SHALLOW_TARGET, SHALLOW_TARGET, SHALLOW_TARGET])
     return KeyStart(
-        "shallow_grasp",
+        SHALLOW_GRASP,
         wrist,
         q,
         _palm_to_world(wrist, center_palm),
@@ -121,7 +122,7 @@ def shallow_grasp(rng: np.random.Generator, spec: ObjectSpec) -> KeyStart:
     )
 
 
-KEY_STARTS = {"close_fingers": close_fingers, "shallow_grasp": shallow_grasp}
+KEY_STARTS = {CLOSE_FINGERS: close_fingers, SHALLOW_GRASP: shallow_grasp}
 
 
 def hold_targets(ks: KeyStart) -> np.ndarray:
@@ -132,10 +133,7 @@ def hold_targets(ks: KeyStart) -> np.ndarray:
     into the action range, a finger 3 closed beyond `ActionScale.f3_max` goes back to it."""
     if ks.close_steps:
         return np.asarray(ks.close_targets, float).copy()
-    i = hand.FINGER_JOINTS.index
-    return np.array(
-        [ks.finger_q[i("f1_spread")], *(ks.finger_q[i(f"{f}_prox")] for f in hand.FINGERS)]
-    )
+    return np.array([ks.finger_q[hand.FINGER_JOINTS.index(n)] for n in hand.MOTOR_JOINTS])
 
 
 def reset_to(sim: GraspSim, env: int, obj: int, ks: KeyStart) -> None:

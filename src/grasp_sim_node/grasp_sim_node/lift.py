@@ -14,10 +14,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from grasp_msgs_py import hand
 from grasp_sim_node.sim import GraspSim
 
-LIFT_HEIGHT = 0.15  # m
+LIFT_HEIGHT = 0.15  # m, the wrist's rise (the training lift phase's too)
+LIFT_SPEED = 0.1  # m/s, its rate
 DURATION = 10.0  # s from the start of the lift
 MIN_CLEARANCE = 0.05  # m, object's lowest point above the ground at the end
 MIN_LINKS = 2
@@ -59,7 +59,7 @@ def lift_test(
     n = sim.n_envs
     sub = CHECK_SUBSTEPS
     dt = sim.dt * sub
-    rise_chunks = int(round(LIFT_HEIGHT / hand.LIFT_SPEED / dt))
+    rise_chunks = int(round(LIFT_HEIGHT / LIFT_SPEED / dt))
     total = int(round(DURATION / dt))
     period = int(round(SHAKE_PERIOD / dt))
     d = sim.dist
@@ -73,7 +73,7 @@ def lift_test(
     times: list[float] = []
     wrist = np.zeros((n, 4))
     for k in range(total):
-        wrist[:, 2] = hand.LIFT_SPEED if k < rise_chunks else 0.0
+        wrist[:, 2] = LIFT_SPEED if k < rise_chunks else 0.0
         sim.ctrl[:, sim.act_wrist] = wrist
         if shake and k >= rise_chunks and (k - rise_chunks) % period == 0:
             f = SHAKE_FORCE * random_unit(rng, n)

@@ -29,12 +29,14 @@ from pathlib import Path
 import numpy as np
 import trimesh
 
+from grasp_msgs_py.services import MESH_SUFFIXES
+
 
 class MeshError(ValueError):
     """A mesh file that is missing, empty, not a mesh, or cannot be repaired; names the file."""
 
 
-MESH_SUFFIXES = (".stl", ".obj")
+MESH_KINDS = " or ".join(x.lstrip(".").upper() for x in MESH_SUFFIXES)  # "STL or OBJ"
 PIPELINE_VERSION = 1  # bump when the processing changes: invalidates the user-mesh cache
 MAX_VISUAL_FACES = 20_000  # above this the visual mesh is decimated (ray casts cost per face)
 MAX_SURFACE_ERROR = 0.5e-3  # m: a decimated visual mesh must stay this close to the original
@@ -291,7 +293,7 @@ def check_mesh_file(path: Path) -> None:
     if path.stat().st_size == 0:
         raise MeshError(f"{path}: empty file")
     if path.suffix.lower() not in MESH_SUFFIXES:
-        raise MeshError(f"{path}: not an STL or OBJ file")
+        raise MeshError(f"{path}: not an {MESH_KINDS} file")
 
 
 def _read_mesh(path: Path) -> trimesh.Trimesh:

@@ -33,6 +33,7 @@ from grasp_sim_node.mesh_pipeline import (
     MAX_SIDE_GAP,
     MAX_SURFACE_ERROR,
     MAX_VISUAL_FACES,
+    MESH_KINDS,
     MESH_SUFFIXES,
     PIPELINE_VERSION,
     SINGLE_HULL_RATIO,
@@ -190,7 +191,7 @@ ROUND_YCB = frozenset(
     }
 )
 
-HAND_GREY = (0.25, 0.25, 0.25)
+HAND_GREY = (0.25, 0.25, 0.25)  # the hand's and the ground's colours (scene.py paints them)
 GROUND_GREY = (0.6, 0.6, 0.6)
 # 18 saturated hues 20 degrees apart, alternately bright and darker: pairwise RGB distance
 # >= 0.29, >= 0.48 from both greys. Training objects sit a quarter of the circle apart.
@@ -285,7 +286,7 @@ def load_folder(path: str | os.PathLike) -> list[ObjectSpec]:
         raise MeshError(f"{folder}: not a folder")
     files = sorted(p for p in folder.iterdir() if p.suffix.lower() in MESH_SUFFIXES)
     if not files:
-        raise MeshError(f"{folder}: no STL or OBJ files in this folder")
+        raise MeshError(f"{folder}: no {MESH_KINDS} files in this folder")
     table: dict = {}
     for fname in ("masses.json", "objects.json"):
         if (folder / fname).exists():

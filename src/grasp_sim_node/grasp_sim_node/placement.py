@@ -14,6 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from grasp_msgs_py import hand
+from grasp_msgs_py.services import MOTIONS, SLIDE, STATIC
 from grasp_sim_node.object_spec import ObjectSpec
 
 AREA_X = (0.0, 0.5)  # m, in front of the palm's home position
@@ -38,12 +39,11 @@ def footprint_radius(spec: ObjectSpec) -> float:
     return float(np.max(np.linalg.norm(spec.visual_vertices[:, :2], axis=1)))
 
 
-def sample_placement(
-    rng: np.random.Generator, spec: ObjectSpec, motion: str = "static"
-) -> Placement:
-    """A random start; motion is "static", "slide" or "carried"."""
-    if motion not in ("static", "slide", "carried"):
-        raise ValueError(f"unknown motion {motion!r}: expected static, slide or carried")
+def sample_placement(rng: np.random.Generator, spec: ObjectSpec, motion: str = STATIC) -> Placement:
+    """A random start; motion is one of `MOTIONS` (static, slide or carried)."""
+    if motion not in MOTIONS:
+        expected = f"{', '.join(MOTIONS[:-1])} or {MOTIONS[-1]}"
+        raise ValueError(f"unknown motion {motion!r}: expected {expected}")
     r = footprint_radius(spec)
     fx, fy = HAND_FOOTPRINT
     for _ in range(1000):
@@ -60,11 +60,11 @@ def sample_placement(
         raise RuntimeError(f"no free placement for {spec.name} (footprint radius {r:.3f} m)")
     yaw = float(rng.uniform(0.0, 2.0 * np.pi))
     p = Placement(xy=xy, yaw=yaw)
-    if motion != "static":
-        lo, hi = SLIDE_SPEED if motion == "slide" else CARRY_SPEED
+    if motion != STATIC:
+        lo, hi = SLIDE_SPEED if motion == SLIDE else CARRY_SPEED
         ang = rng.uniform(0.0, 2.0 * np.pi)
         v = rng.uniform(lo, hi) * np.array([np.cos(ang), np.sin(ang)])
-        if motion == "slide":
+        if motion == SLIDE:
             p.velocity = v
         else:
             p.carried = v

@@ -11,8 +11,8 @@ With none of --camera/--view/--depth/--cloud, all of them are written.
 
 The scene: one object (`--object` name or mesh path) placed by `--seed` or --x/--y/--yaw, from
 a normal or key initial state, optionally after `--steps` control steps of the scripted
-baseline (`baseline.BaselineController` fed from the ray-cast object points, directly on
-`GraspSim`: this package needs neither perception nor learning). Rendering is offscreen:
+baseline (`grasp_policy_node.baseline.BaselineController`, numpy only, fed from the ray-cast
+object points directly on `GraspSim`: no perception node and no learning). Rendering is offscreen:
 MUJOCO_GL=egl unless set, with OSMesa as the fallback when EGL cannot make a context.
 
 Colour images show the scene as a figure should (`figure_model`): the BH8-like visual geoms
@@ -35,13 +35,13 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from grasp_msgs_py import hand
+from grasp_msgs_py.services import INITIAL_STATES, NORMAL
 from grasp_sim_node.cameras import DEFAULT_CAMERAS, CameraRig, CameraSpec
 
 if TYPE_CHECKING:  # mujoco is imported once the GL backend is chosen (`select_gl`)
     import mujoco
 
 CAMERA_NAMES = tuple(c.name for c in DEFAULT_CAMERAS)
-STARTS = ("normal", "close_fingers", "shallow_grasp")
 GL_BACKENDS = ("egl", "osmesa")
 _PROBE = (
     "import mujoco; m = mujoco.MjModel.from_xml_string('<mujoco/>'); "
@@ -295,16 +295,16 @@ def baseline_step(sim, ctl) -> bool:
 
 def build_scene(args: argparse.Namespace):
     """A one-environment `GraspSim` in the requested start, after `args.steps` baseline steps."""
+    from grasp_policy_node.baseline import BaselineController
     from grasp_sim_node import key_states
     from grasp_sim_node import objects as objmod
-    from grasp_sim_node.baseline import BaselineController
     from grasp_sim_node.placement import sample_placement
     from grasp_sim_node.sim import GraspSim
 
     spec = objmod.load_object(args.object)
     sim = GraspSim([spec], 1)
     rng = np.random.default_rng(args.seed)
-    if args.start != "normal":
+    if args.start != NORMAL:
         key_states.reset_to(sim, 0, 0, key_states.KEY_STARTS[args.start](rng, spec))
     else:
         if args.x is not None:
@@ -423,7 +423,7 @@ def parser() -> argparse.ArgumentParser:
     ap.add_argument("--x", type=float, help="object x (m), with --y (normal start)")
     ap.add_argument("--y", type=float, help="object y (m), with --x")
     ap.add_argument("--yaw", type=float, default=0.0, help="object yaw (rad), with --x/--y")
-    ap.add_argument("--start", choices=STARTS, default="normal", help="initial state")
+    ap.add_argument("--start", choices=INITIAL_STATES, default=NORMAL, help="initial state")
     ap.add_argument("--steps", type=int, default=0, help="scripted-baseline steps first")
     ap.add_argument("--out", default="renders", help="output folder")
     ap.add_argument("--width", type=_positive("--width"), default=640, help="pixels")
@@ -436,7 +436,7 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     if (args.x is None) != (args.y is None):
         ap.error("--x and --y go together")
-    if args.x is not None and args.start != "normal":
+    if args.x is not None and args.start != NORMAL:
         ap.error(f"--x/--y/--yaw place a normal start; --start {args.start} places the object")
     if args.steps < 0:
         ap.error(f"--steps must be >= 0, got {args.steps}")

@@ -31,19 +31,16 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from grasp_msgs_py import hand
+from grasp_msgs_py import contract, hand
 from grasp_sim_node.object_spec import ObjectSpec
 
 FRICTION = "0.8 0.005 0.0001"  # sliding 0.8 everywhere (MuJoCo combines by max)
-HAND_RGBA = (0.25, 0.25, 0.25, 1.0)
-GROUND_RGBA = (0.6, 0.6, 0.6, 1.0)
 
 # Gains of the PD layer (per unit of joint/tendon error); chosen for stability at dt = 2 ms.
 WRIST_KP, WRIST_KV = 3000.0, 120.0  # N/m, N s/m
 WRIST_KP_YAW, WRIST_KV_YAW = 60.0, 3.0  # N m/rad, N m s/rad
 WRIST_FORCE = 80.0  # N, force limit of the translational servos
 WRIST_TORQUE = 8.0  # N m
-FINGER_KP, FINGER_KV = 8.0, 0.12  # N m/rad on the tendon
 SPREAD_KP, SPREAD_KV = 6.0, 0.1
 PROX_STIFFNESS = 0.08  # N m/rad; distal gets PROX_STIFFNESS / COUPLING
 JOINT_DAMPING = 0.02
@@ -313,7 +310,7 @@ def _actuators_xml() -> str:
     tmax = hand.PROX_RANGE[1] * (1.0 + hand.COUPLING)
     motors = [("spread", 'joint="f1_spread"', SPREAD_KP, SPREAD_KV, hand.SPREAD_RANGE)]
     for f in hand.FINGERS:
-        motors.append((f, f'tendon="{f}_flex"', FINGER_KP, FINGER_KV, (0.0, tmax)))
+        motors.append((f, f'tendon="{f}_flex"', hand.FINGER_KP, hand.FINGER_KV, (0.0, tmax)))
     for i, (name, target, kp, kv, rng) in enumerate(motors):
         vmax = finger_rate(i)
         acts.append(
@@ -410,7 +407,9 @@ def scene_xml(
         f'<inertial pos="{_fmt(spec.com)}" mass="{spec.mass:.9g}" fullinertia="{full}"/>'
         f"{geoms}{pads}</body>"
     )
-    gr = _fmt(GROUND_RGBA)
+    # the hand's and the ground's colours are the catalogue's (objects keeps them off objects)
+    hand_rgba, gr = _fmt((*objmod.HAND_GREY, 1.0)), _fmt((*objmod.GROUND_GREY, 1.0))
+    dt = _fmt(contract.PHYSICS_DT)
     if visual:  # the ground keeps its rgba (the clouds' colour); the texture is drawn under it
         look = (
             '<visual><global offwidth="1280" offheight="960"/><quality shadowsize="4096"/>'
@@ -436,11 +435,11 @@ def scene_xml(
         ground_mat = defaults = vis_assets = ""
     return f"""<mujoco model="bh8_planar_grasp">
   <compiler angle="radian" autolimits="true"/>
-  <option timestep="0.002" cone="elliptic" impratio="10" integrator="implicitfast"/>
+  <option timestep="{dt}" cone="elliptic" impratio="10" integrator="implicitfast"/>
   <size memory="20M"/>
   {look}
   <default>
-    <geom friction="{FRICTION}" condim="3" rgba="{_fmt(HAND_RGBA)}"/>
+    <geom friction="{FRICTION}" condim="3" rgba="{hand_rgba}"/>
     {defaults}
   </default>
   <asset>{assets}{pad_assets}{vis_assets}</asset>

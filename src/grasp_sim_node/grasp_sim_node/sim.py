@@ -13,7 +13,7 @@ import mujoco
 import mujoco.batch
 import numpy as np
 
-from grasp_msgs_py import hand
+from grasp_msgs_py import contract, hand
 from grasp_sim_node import scene
 from grasp_sim_node.cameras import DEFAULT_CAMERAS, CameraRig, CameraSpec, row_slots
 from grasp_sim_node.object_rays import ObjectRays
@@ -28,7 +28,7 @@ SENSORS_OFF = int(mujoco.mjtDisableBit.mjDSBL_SENSOR)
 
 @dataclass
 class SimConfig:
-    n_substeps: int = 20  # PD substeps (2 ms) per control step: 25 Hz control
+    n_substeps: int = contract.N_SUBSTEPS  # PD substeps (PHYSICS_DT) per control step
     nthread: int = 2  # threads of mujoco.batch (physics and rays)
     cameras: tuple[CameraSpec, ...] = DEFAULT_CAMERAS
     drive_gain: float = 20.0  # 1/s, carried-object speed servo (force = m * gain * error)
@@ -416,9 +416,8 @@ class GraspSim:
         return self.actuator_force[:, self.act_finger].copy()
 
     def motor_qdot(self) -> np.ndarray:
-        """Velocities of the four finger motors' joints (spread, f1..f3 proximal), rad/s."""
-        i = hand.FINGER_JOINTS.index
-        cols = [i("f1_spread"), i("f1_prox"), i("f2_prox"), i("f3_prox")]
+        """Velocities of the four finger motors' joints (`hand.MOTOR_JOINTS`), rad/s."""
+        cols = [hand.FINGER_JOINTS.index(n) for n in hand.MOTOR_JOINTS]
         return self.qvel[:, self.finger_dadr[cols]].copy()
 
     def object_pose(self) -> tuple[np.ndarray, np.ndarray]:

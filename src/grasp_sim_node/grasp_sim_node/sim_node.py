@@ -4,8 +4,8 @@ Publishes (all on simulated time; everything of one instant carries that instant
   /clock                          rosgraph_msgs/Clock          every joint-state tick
   /joint_states                   sensor_msgs/JointState       hand.ALL_JOINTS; effort = the PD
                                   layer's generalised actuator forces (qfrc_actuator), so the
-                                  efforts of f1_spread, f1_prox, f2_prox, f3_prox are the four
-                                  finger motor torques
+                                  efforts of hand.MOTOR_JOINTS are the four finger motor
+                                  torques
   /grasp/palm_pose, /grasp/object_pose (ground truth)   geometry_msgs/PoseStamped, world frame
   /grasp/camera_{1,2}/points      sensor_msgs/PointCloud2      world frame, x y z rgb
   /grasp/camera_{1,2}/camera_info sensor_msgs/CameraInfo       camera_N_optical
@@ -204,7 +204,8 @@ class SimNode(Node):
             "cloud_rate_hz",
             contract.CLOUD_RATE_HZ,
             _descriptor(
-                "camera cloud rate (sim Hz); clouds come at control-period ends, so at most 25",
+                "camera cloud rate (sim Hz); clouds come at control-period ends, so at most "
+                f"{contract.POLICY_RATE_HZ:g}",
                 lo=0.1,
                 hi=1000.0,
             ),
@@ -844,7 +845,7 @@ class SimNode(Node):
         rng = np.random.default_rng(seed if seed is not None else [self.base_seed, index])
         filter_start = np.zeros(actions.ACTION_SIZE)
         start: dict = {"initial_state": req.initial_state, "motion": req.motion}
-        if req.initial_state == "normal":
+        if req.initial_state == services.NORMAL:
             if req.x is not None:
                 why = services.clear_of_hand(
                     req.x,
@@ -859,11 +860,11 @@ class SimNode(Node):
             xy = np.array([req.x, req.y]) if req.x is not None else pl.xy
             yaw = req.yaw if req.yaw is not None else pl.yaw
             vel = None
-            if req.motion != "static":
+            if req.motion != services.STATIC:
                 vel = (
                     np.asarray(req.velocity)
                     if req.velocity is not None
-                    else (pl.velocity if req.motion == "slide" else pl.carried)
+                    else (pl.velocity if req.motion == services.SLIDE else pl.carried)
                 )
             self.sim = sim
             sim.reset(
@@ -871,8 +872,8 @@ class SimNode(Node):
                 [0],
                 xy[None],
                 obj_yaw=[yaw],
-                obj_vel=vel[None] if req.motion == "slide" else None,
-                carried_vel=vel[None] if req.motion == "carried" else None,
+                obj_vel=vel[None] if req.motion == services.SLIDE else None,
+                carried_vel=vel[None] if req.motion == services.CARRIED else None,
             )
             start.update(
                 x=float(xy[0]),

@@ -3,7 +3,7 @@
 The hand drives the object's centroid (seen in the palm frame) onto the palm's axis and
 towards the palm; once the hand-object distance (the smallest key-point-to-object distance,
 the state's min(d)) is below `threshold`, the wrist stops and each finger motor's setpoint is
-put `torque / kp` beyond its current position, so that it applies about `torque` N m.
+put `torque / hand.FINGER_KP` beyond its current position, so that it applies about `torque` N m.
 Threshold and torque come from a grid search on the training objects (`baseline_search`,
 results committed in data/baseline_search.json).
 
@@ -22,7 +22,6 @@ from dataclasses import dataclass
 import numpy as np
 
 from grasp_msgs_py import hand
-from grasp_sim_node import scene
 
 
 @dataclass
@@ -84,7 +83,7 @@ class BaselineController:
             [finger_q[:, i(f"{f}_prox")] + finger_q[:, i(f"{f}_dist")] for f in hand.FINGERS],
             axis=1,
         )
-        close = (tendon + p.torque / scene.FINGER_KP) / (1.0 + hand.COUPLING)
+        close = (tendon + p.torque / hand.FINGER_KP) / (1.0 + hand.COUPLING)
         targets[:, 1:] = np.where(self.closing[:, None], close, 0.0)
         return cmd_v, targets
 
