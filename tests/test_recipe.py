@@ -77,6 +77,7 @@ def test_scheduled_values_reach_the_running_envs_and_survive_resume(tmp_path):
     cfg.schedule = {
         "env.p_close_fingers": {"points": [[0, 0.0], [64, 0.5]], "interp": "step"},
         "env.reward_scales.approach": [[0, 0.0], [128, 1.0]],
+        "env.finger_speed_scale": [[0, 4.0], [128, 1.0]],  # read back from the simulators
         "learning_rate": [[0, 1e-3], [256, 1e-4]],
     }
     run = tmp_path / "run"
@@ -86,6 +87,7 @@ def test_scheduled_values_reach_the_running_envs_and_survive_resume(tmp_path):
         ("128", "0.5"),
     ]
     assert [float(r["sched/env.reward_scales.approach"]) for r in _rows(run)] == [0.0, 0.5]
+    assert [float(r["sched/env.finger_speed_scale"]) for r in _rows(run)] == [4.0, 2.5]
     # SB3 sets the optimiser's rate before each update, at the step the rollout ended
     lr = out["model"].policy.optimizer.param_groups[0]["lr"]
     assert lr == pytest.approx(1e-3 + (1e-4 - 1e-3) * 128 / 256)
@@ -95,6 +97,7 @@ def test_scheduled_values_reach_the_running_envs_and_survive_resume(tmp_path):
     assert [r["steps"] for r in rows] == ["64", "128", "192", "256"]
     assert [float(r["sched/env.reward_scales.approach"]) for r in rows[2:]] == [1.0, 1.0]
     assert [float(r["sched/env.p_close_fingers"]) for r in rows[2:]] == [0.5, 0.5]
+    assert [float(r["sched/env.finger_speed_scale"]) for r in rows[2:]] == [1.0, 1.0]
     lr = out["model"].policy.optimizer.param_groups[0]["lr"]
     assert lr == pytest.approx(1e-4)  # the update at 256 steps: the schedule's end
 

@@ -87,6 +87,30 @@ def test_finger_motion_is_limited_to_the_hands_speed(sim):
     assert abs(qs[-1, i("f1_prox")] - 1.55) < 0.02
 
 
+def test_finger_speed_scale_scales_the_limit_and_1_is_the_hand(cube):
+    """A curriculum's faster fingers (EnvConfig.finger_speed_scale): at 3x the same flexion
+    takes a third of the time; set back to 1, the simulator moves exactly as a fresh one."""
+
+    def reach_time(s: GraspSim) -> float:
+        s.reset([0], [0], np.array([[0.45, 0.2]]))
+        qs = _flexion_trace(s, 1.6, periods=25)
+        return np.argmax(np.abs(qs[:, hand.FINGER_JOINTS.index("f1_prox")] - 1.6) < 0.05) * s.dt
+
+    fast = GraspSim([cube], n_envs=1)
+    fast.set_finger_speed_scale(3.0)
+    np.testing.assert_array_equal(fast.finger_rate, 3.0 * GraspSim([cube], 1).finger_rate)
+    t1, t3 = reach_time(GraspSim([cube], n_envs=1)), reach_time(fast)
+    assert t3 < 0.5 * t1, (t1, t3)
+    assert t3 >= 0.95 * 1.6 / (3.0 * hand.QDOT_MAX[1])
+    fast.set_finger_speed_scale(1.0)
+    fresh = GraspSim([cube], n_envs=1)
+    for s in (fast, fresh):
+        s.reset([0], [0], np.array([[0.06, 0.0]]), wrist=np.zeros((1, 4)))
+    np.testing.assert_array_equal(_flexion_trace(fast, 2.4, 6), _flexion_trace(fresh, 2.4, 6))
+    with pytest.raises(ValueError, match="positive"):
+        fast.set_finger_speed_scale(0.0)
+
+
 def test_setpoints_do_not_depend_on_how_a_period_is_stepped(cube):
     """The node steps a control period in ticks, the env in one call: the same trajectory,
     bit for bit (the setpoint speed is set once per command)."""

@@ -45,6 +45,9 @@ class EnvConfig:
     # the policy's actions are ignored, so the phase scores the grasp the interaction ended with.
     lift_frozen: bool = False
     n_substeps: int = contract.N_SUBSTEPS  # PD substeps (PHYSICS_DT each) per policy step
+    # the fingers' speed limit as a multiple of the BH8's (hand.QDOT_MAX): 1 is the hand; a
+    # schedule (env.finger_speed_scale) can start training faster and end at 1
+    finger_speed_scale: float = 1.0
     action: ActionScale = field(default_factory=ActionScale)
     action_cutoff_hz: float = DEFAULT_CUTOFF_HZ  # low-pass of the actions (alpha 0.5 at 25 Hz)
     reward_scales: dict[str, float] = field(
@@ -91,6 +94,10 @@ class EnvConfig:
             raise ValueError(f"lift_seconds must be >= 0, not {self.lift_seconds!r}")
         if not self.action_cutoff_hz > 0:
             raise ValueError(f"action_cutoff_hz must be positive, not {self.action_cutoff_hz!r}")
+        if not self.finger_speed_scale > 0:
+            raise ValueError(
+                f"finger_speed_scale must be positive, not {self.finger_speed_scale!r}"
+            )
         probs = ("p_close_fingers", "p_shallow_grasp", "p_slide", "p_carried")
         for name in probs:
             if not 0.0 <= getattr(self, name) <= 1.0:

@@ -68,6 +68,8 @@ class GraspVecEnv:
         self.sim = GraspSim(
             self.specs, n_envs, SimConfig(n_substeps=self.cfg.n_substeps, nthread=self.cfg.nthread)
         )
+        if self.cfg.finger_speed_scale != 1.0:
+            self.sim.set_finger_speed_scale(self.cfg.finger_speed_scale)
         self.obj_rgb = np.array([rgb8(s.rgba) for s in self.specs])
         self.perception = Perception(n_envs, self.obj_rgb[np.zeros(n_envs, int)])
         self.filter = ActionFilter(n_envs, self.cfg.action_cutoff_hz)
@@ -98,10 +100,16 @@ class GraspVecEnv:
         if not getattr(self, "_own_cfg", False):
             self.cfg, self._own_cfg = copy.deepcopy(self.cfg), True
         schedule.apply_env_values(self.cfg, values)
+        if self.cfg.finger_speed_scale != self.sim.finger_speed_scale:
+            self.sim.set_finger_speed_scale(self.cfg.finger_speed_scale)
 
     def get_env_values(self, keys: list[str]) -> list[dict[str, float]]:
-        """The values of `keys` this env steps with now (one dict, as ParallelVecEnv's list)."""
-        return [schedule.read_env_values(self.cfg, keys)]
+        """The values of `keys` this env steps with now (one dict, as ParallelVecEnv's list);
+        the finger speed scale as the simulator applies it."""
+        out = schedule.read_env_values(self.cfg, keys)
+        if "finger_speed_scale" in out:
+            out["finger_speed_scale"] = self.sim.finger_speed_scale
+        return [out]
 
     def force_start(self, env: int, **start) -> None:
         """Fix the next reset of `env`: obj, kind, motion, placement, noise_seed (see `_draw`)."""

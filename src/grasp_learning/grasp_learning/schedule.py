@@ -26,7 +26,14 @@ from grasp_learning.config import EXTRA_REWARD_SCALES, PAPER_REWARD_SCALES, EnvC
 # trainer values a schedule may drive (TrainConfig fields)
 TRAINER_KEYS = ("learning_rate", "ent_coef", "clip_range")
 # environment values read at every step or reset (EnvConfig fields)
-ENV_KEYS = ("p_close_fingers", "p_shallow_grasp", "p_slide", "p_carried", "noise_sigma")
+ENV_KEYS = (
+    "p_close_fingers",
+    "p_shallow_grasp",
+    "p_slide",
+    "p_carried",
+    "noise_sigma",
+    "finger_speed_scale",
+)
 REWARD_PREFIX = "env.reward_scales."
 
 
@@ -86,7 +93,9 @@ def _curve(key: str, spec) -> Curve:
     lo = 0.0
     if key.startswith("env.p_") and any(not 0.0 <= v <= 1.0 for v in values):
         raise ValueError(f"schedule {key!r}: probabilities must lie in [0, 1], got {values}")
-    if key in ("learning_rate", "clip_range") and any(v <= lo for v in values):
+    if key in ("learning_rate", "clip_range", "env.finger_speed_scale") and any(
+        v <= lo for v in values
+    ):
         raise ValueError(f"schedule {key!r}: values must be positive, got {values}")
     if key in ("ent_coef", "env.noise_sigma") and any(v < lo for v in values):
         raise ValueError(f"schedule {key!r}: values must be >= 0, got {values}")

@@ -113,7 +113,12 @@ class GraspSim:
         self.act_finger = np.array([m.actuator(n).id for n in hand.FINGER_MOTORS])
         self.wrist_actadr = m.actuator_actadr[self.act_wrist]
         self.finger_actadr = m.actuator_actadr[self.act_finger]
+        # the hand's setpoint speed limits, and each model's copy of them (the actuators'
+        # ctrlrange), kept to scale from (`set_finger_speed_scale`)
         self.finger_rate = np.array([scene.finger_rate(i) for i in range(len(self.act_finger))])
+        self._hand_rate = self.finger_rate.copy()
+        self._hand_ctrlrange = [mm.actuator_ctrlrange[self.act_finger].copy() for mm in self.models]
+        self.finger_speed_scale = 1.0
         # the finger motors' targets (E, 4: spread, tendons) and the substeps left of the
         # control period in which the last command moves their setpoints there
         self.finger_target = np.zeros((n_envs, len(self.act_finger)))
@@ -252,6 +257,18 @@ class GraspSim:
         i = hand.FINGER_JOINTS.index
         tendon = [fq[:, i(f"{f}_prox")] + fq[:, i(f"{f}_dist")] for f in hand.FINGERS]
         return np.stack([fq[:, i("f1_spread")], *tendon], axis=1)
+
+    def set_finger_speed_scale(self, scale: float) -> None:
+        """Finger setpoint speed limits at `scale` times the hand's (`hand.QDOT_MAX`) in every
+        environment, from the next substep on. 1 is the BH8; a training curriculum may start
+        with faster fingers and end at 1 (`EnvConfig.finger_speed_scale`)."""
+        scale = float(scale)
+        if not (np.isfinite(scale) and scale > 0):
+            raise ValueError(f"finger speed scale must be positive, got {scale!r}")
+        self.finger_speed_scale = scale
+        self.finger_rate = self._hand_rate * scale
+        for mm, base in zip(self.models, self._hand_ctrlrange, strict=True):
+            mm.actuator_ctrlrange[self.act_finger] = base * scale
 
     # ------------------------------------------------------------------ commands
     def set_command(
