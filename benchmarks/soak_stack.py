@@ -37,6 +37,8 @@ from pathlib import Path
 
 import numpy as np
 
+from grasp_msgs_py import time_rule
+
 REPO = Path(__file__).resolve().parents[1]
 PARAMS = REPO / "config" / "stack.yaml"
 OBJECTS = (  # more than the default sim_cache_size (4)
@@ -49,8 +51,8 @@ OBJECTS = (  # more than the default sim_cache_size (4)
     "010_potted_meat_can",
 )
 NODES = ("perception_node", "policy_node", "sim_node")  # restart order
-LOCKSTEP_WAIT_S = 0.5
-PERIOD_NS = 40_000_000
+STALL_S = time_rule.WATCHDOG_S  # the bound: no stall longer than the watchdog period
+PERIOD_NS = int(round(time_rule.CONTROL_PERIOD_S * 1e9))
 
 
 def rss_kb(pid: int) -> int | None:
@@ -113,7 +115,7 @@ class Watch:
             walls = np.array([w for w, _ in self.contacts])
             quiet = [tuple(q) for q in self.quiet]
         if len(walls) < 2:
-            return {"max_gap_s": None, "gaps_over_lockstep_wait": 0}
+            return {"max_gap_s": None, "gaps_over_watchdog": 0}
         a, b = walls[:-1], walls[1:]
         ok = np.ones(len(a), bool)
         for q0, q1 in quiet:
@@ -121,7 +123,7 @@ class Watch:
         gaps = (b - a)[ok]
         return {
             "max_gap_s": float(gaps.max()) if len(gaps) else None,
-            "gaps_over_lockstep_wait": int((gaps > LOCKSTEP_WAIT_S).sum()),
+            "gaps_over_watchdog": int((gaps > STALL_S).sum()),
             "periods_seen": len(walls),
         }
 

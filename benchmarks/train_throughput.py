@@ -72,6 +72,14 @@ def eval_seconds(config: Path) -> float:
         venv.close()
 
 
+def _shown(path: Path) -> str:
+    """A path as the repository's (relative) where it is inside it: the JSON is committed."""
+    try:
+        return str(path.resolve().relative_to(ROOT))
+    except ValueError:
+        return str(path)
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--config", type=Path, default=RECIPE, help="training config (the recipe)")
@@ -104,7 +112,7 @@ def main(argv: list[str] | None = None) -> int:
         )
     env_med, train_med = float(np.median(env_best)), float(np.median(train))
     out = {
-        "config": str(args.config),
+        "config": _shown(args.config),
         "env_best_two_workers": env_best,
         "env_rates": [{str(k): v for k, v in d.items()} for d in env_all],
         "training": train,

@@ -12,7 +12,7 @@ sim_node:
     # the offline environment's step (reproducible, and as fast as the pipeline allows) ...
     lockstep: true
     lockstep_on_command: true
-    lockstep_wait_s: 0.5
+    lockstep_wait_s: 0.1
     # ... capped at 5x real time (0 = uncapped). With lockstep false the simulator runs freely
     # at this factor and the nodes keep up as they can.
     real_time_factor: 5.0

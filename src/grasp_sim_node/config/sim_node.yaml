@@ -7,7 +7,7 @@ sim_node:
     real_time_factor: 1.0        # sim s per wall s; 0 = as fast as possible (a cap in lockstep)
     lockstep: false              # true: one control period per /grasp/step call ...
     lockstep_on_command: false   # ... or per command answering the latest cloud
-    lockstep_wait_s: 0.5         # lockstep: re-publish the latest frame after this long unanswered
+    lockstep_wait_s: 0.1         # lockstep: re-publish the latest frame after this long unanswered
     cloud_rate_hz: 25.0          # camera clouds (at control-period ends, so at most 25 Hz)
     joint_state_rate_hz: 100.0   # /joint_states, poses, /clock
     command_timeout_s: 0.2       # watchdog (sim s, 5 control periods): no fresh command -> wrist stops, fingers hold

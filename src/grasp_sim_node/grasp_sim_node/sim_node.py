@@ -191,7 +191,7 @@ class SimNode(Node):
         )
         p(
             "lockstep_wait_s",
-            0.5,
+            0.1,
             _descriptor(
                 "lockstep: re-publish the latest frame when no command answers it within this "
                 "(wall s)",
