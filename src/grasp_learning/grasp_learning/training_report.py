@@ -62,9 +62,15 @@ def _diff(a, b, prefix: str = "") -> list[str]:
 
 def recipe_differences(cfg: dict) -> list[str]:
     """What a stored run's config changed against today's recipe (seed and budget aside)."""
+    from grasp_learning.config import EnvConfig
     from grasp_learning.train import RECIPE, TrainConfig
 
     recipe = json.loads(json.dumps(TrainConfig.from_file(RECIPE).to_dict()))  # as stored
+    cfg = dict(cfg)
+    try:  # env fields added since the run was stored took their defaults there: no difference
+        cfg["env"] = json.loads(json.dumps(EnvConfig.from_dict(cfg["env"]).to_dict()))
+    except (KeyError, TypeError, ValueError):
+        pass  # an env config today's code cannot read: compared as stored
     return [k for k in _diff(cfg, recipe) if k not in ("seed", "total_timesteps")]
 
 
