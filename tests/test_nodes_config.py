@@ -7,6 +7,7 @@ from pathlib import Path
 
 import pytest
 import yaml
+from ros_domain import set_ros_domain
 
 REPO = Path(__file__).resolve().parents[1]
 DOMAIN_ID = 79
@@ -34,12 +35,8 @@ def context():
     import rclpy
     from rclpy.context import Context
 
-    from grasp_msgs_py import contract
-
     with pytest.MonkeyPatch.context() as mp:
-        for k, v in contract.ros_env(DOMAIN_ID).items():
-            if k.startswith("ROS_"):
-                mp.setenv(k, v)
+        set_ros_domain(mp, DOMAIN_ID)
         ctx = Context()
         rclpy.init(
             context=ctx,

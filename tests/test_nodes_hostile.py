@@ -16,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from ros_domain import set_ros_domain
 
 from grasp_msgs_py import contract, obs_layout, qos, services, time_rule
 from grasp_msgs_py import convert as cv
@@ -52,6 +53,7 @@ class Harness:
         self.cond = threading.Condition()
         self.commands: dict[int, float] = {}  # answered stamp -> wall time it came
         self.contacts: list[int] = []  # period-end stamps, in arrival order
+        self.timeline_start = 0  # index of the first contact of the simulator's current clock
         self.observations: list[int] = []
         self.palm: list[tuple[int, np.ndarray, float]] = []
         self.js_ns = -1
@@ -72,8 +74,11 @@ class Harness:
 
     def _on_contact(self, msg) -> None:
         doc = json.loads(msg.data)
+        ns = int(round(doc["stamp"] * 1e9))
         with self.cond:
-            self.contacts.append(int(round(doc["stamp"] * 1e9)))
+            if self.contacts and ns < self.contacts[-1]:  # a restarted simulator's new clock
+                self.timeline_start = len(self.contacts)
+            self.contacts.append(ns)
             self.cond.notify_all()
 
     def _on_obs(self, msg) -> None:
@@ -119,12 +124,14 @@ class Harness:
             lines += [f"--- {exe} (exit {child.returncode}), last lines:", *list(child.tail)[-15:]]
         return "\n".join(lines)
 
-    def answered_after(self, after_ns: int, periods: int = 10, start: int = 0) -> int:
+    def answered_after(self, after_ns: int, periods: int = 10, start: int | None = None) -> int:
         """Wait until `periods` period ends after `after_ns` (of the contact states from index
         `start` on) all got their command; return the stamp of the first answered one."""
 
+        first = self.timeline_start if start is None else start  # an old clock's stamps repeat
+
         def done():
-            later = sorted({c for c in self.contacts[start:] if c > after_ns})
+            later = sorted({c for c in self.contacts[first:] if c > after_ns})
             if len(later) < periods:
                 return None
             if all(c in self.commands for c in later[: periods - 1]):
@@ -210,9 +217,7 @@ class Stack:
 @pytest.fixture(scope="module")
 def stack():
     with pytest.MonkeyPatch.context() as mp:
-        for k, v in contract.ros_env(DOMAIN_ID).items():
-            if k.startswith("ROS_"):
-                mp.setenv(k, v)
+        set_ros_domain(mp, DOMAIN_ID)
         s = Stack(DOMAIN_ID)
         client = StackClient(domain_id=DOMAIN_ID, name="hostile_test")
         try:
@@ -381,7 +386,7 @@ def test_values_beyond_float32_are_refused_after_the_cast(stack) -> None:
 
 
 # --- items 5, 6 and restarts: a dead partner, then the same node restarted -------------------
-def _recovers(h: Harness, first_ns: int, start: int = 0) -> None:
+def _recovers(h: Harness, first_ns: int, start: int | None = None) -> None:
     """Steady answers again within RECOVERY_PERIODS of sim time after `first_ns` (the
     restarted node's first message)."""
     first = h.answered_after(first_ns - 1, start=start)

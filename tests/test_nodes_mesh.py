@@ -10,6 +10,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from ros_domain import set_ros_domain
 
 from grasp_msgs_py import contract, qos
 from grasp_msgs_py.launcher import StackClient, start_node, stop_children
@@ -37,9 +38,7 @@ def test_mesh_loading_keeps_the_clock_and_the_cache_is_bounded(tmp_path) -> None
         major_radius=0.04, minor_radius=0.015, major_sections=32, minor_sections=16
     ).export(mesh)
     with pytest.MonkeyPatch.context() as mp:
-        for k, v in contract.ros_env(DOMAIN_ID).items():
-            if k.startswith("ROS_"):
-                mp.setenv(k, v)
+        set_ros_domain(mp, DOMAIN_ID)
         mp.setenv("GRASP_STACK_CACHE", str(tmp_path / "cache"))  # processed here, not cached
         overrides = [
             "lockstep:=false",

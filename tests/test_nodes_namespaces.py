@@ -10,6 +10,7 @@ import time
 from pathlib import Path
 
 import pytest
+from ros_domain import set_ros_domain
 
 from grasp_msgs_py import contract, nodekit
 from grasp_msgs_py.launcher import StackClient, start_node, stop_children
@@ -31,9 +32,7 @@ GUARD_S = 90.0  # hang guard (wall s)
 @pytest.fixture(scope="module")
 def stacks():
     with pytest.MonkeyPatch.context() as mp:
-        for k, v in contract.ros_env(DOMAIN_ID).items():
-            if k.startswith("ROS_"):
-                mp.setenv(k, v)
+        set_ros_domain(mp, DOMAIN_ID)
         children = [
             start_node(exe, DOMAIN_ID, PARAMS, ov, keep=200, namespace=ns)
             for ns in SPACES

@@ -18,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from ros_domain import set_ros_domain
 
 from grasp_msgs_py import contract, obs_layout, qos
 from grasp_msgs_py import convert as cv
@@ -50,9 +51,7 @@ def nodes(request):
     with NaN for no hit): the object's points, hence the observations, are the same."""
     domain = DOMAIN_ID + int(request.param)
     with pytest.MonkeyPatch.context() as mp:
-        for k, v in contract.ros_env(domain).items():
-            if k.startswith("ROS_"):
-                mp.setenv(k, v)
+        set_ros_domain(mp, domain)
         sim_args = ["real_time_factor:=0.0", f"full_frame_clouds:={str(request.param).lower()}"]
         children = [
             start_node("sim_node", domain, PARAMS, sim_args, keep=None),

@@ -17,6 +17,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from ros_domain import set_ros_domain
 
 from grasp_msgs_py import contract
 from grasp_msgs_py.launcher import (
@@ -50,9 +51,7 @@ def stack(request):
         )
     domain = DOMAINS[policy]
     with pytest.MonkeyPatch.context() as mp:
-        for k, v in contract.ros_env(domain).items():
-            if k.startswith("ROS_"):
-                mp.setenv(k, v)
+        set_ros_domain(mp, domain)
         overrides = {
             "sim_node": ["real_time_factor:=0.0"],
             "perception_node": [],

@@ -8,8 +8,9 @@ from __future__ import annotations
 import time
 
 import pytest
+from ros_domain import set_ros_domain
 
-from grasp_msgs_py import contract, qos
+from grasp_msgs_py import qos
 from grasp_msgs_py.launcher import StackClient
 
 DOMAIN_ID = 94
@@ -17,9 +18,7 @@ DOMAIN_ID = 94
 
 @pytest.fixture()
 def client(monkeypatch):
-    for k, v in contract.ros_env(DOMAIN_ID).items():
-        if k.startswith("ROS_"):
-            monkeypatch.setenv(k, v)
+    set_ros_domain(monkeypatch, DOMAIN_ID)
     c = StackClient(domain_id=DOMAIN_ID, name="stack_client_test")
     yield c
     c.close()
