@@ -267,7 +267,9 @@ def test_study_through_ray_killed_and_resumed(tmp_path):
     )
     assert out.returncode == 0, out.stdout + out.stderr
     assert f"{first}: finished\n" in out.stdout
-    assert f"{other}: resume at " in out.stdout or f"{other}: new\n" in out.stdout
+    # resumed, restarted, or (trained to the budget before the kill) only evaluated
+    states = (f"{other}: resume at ", f"{other}: new\n", f"{other}: evaluate\n")
+    assert any(s in out.stdout for s in states), out.stdout
     assert f"{other}: finished, marks" in out.stdout
     inv = json.loads((root / study.STUDY).read_text())["invocations"]
     assert len(inv) == 2
