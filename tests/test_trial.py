@@ -8,7 +8,7 @@ import pytest
 from grasp_learning import trial
 from grasp_msgs_py import hand
 from grasp_policy_node.scripted import ScriptedPolicy
-from grasp_sim_node import objects
+from grasp_sim_node import episode, objects
 from grasp_sim_node.grasp_state import secured_contacts
 from grasp_sim_node.sim import ContactState
 
@@ -39,7 +39,7 @@ def test_secured_contact_condition(parts, ok):
 
 def test_secured_needs_0_3_s_without_interruption():
     dt = 0.04
-    tr = trial.GraspTracker(1, dt)
+    tr = episode.GraspTracker(1, dt)
     flags = [1, 1, 1, 1, 0, 1, 1, 1, 1, 1, 1, 1, 1, 1]
     for k, f in enumerate(flags):
         tr.update((k + 1) * dt, np.array([bool(f)]), np.array([False]))
@@ -49,7 +49,7 @@ def test_secured_needs_0_3_s_without_interruption():
 
 def test_recovery_time_counts_from_the_failure_and_only_for_lifted_trials():
     dt = 0.04
-    tr = trial.GraspTracker(1, dt, needs_failure=True)
+    tr = episode.GraspTracker(1, dt, needs_failure=True)
     for k in range(10):  # a grasp before the push does not count
         tr.update((k + 1) * dt, np.array([True]), np.array([False]))
     assert np.isnan(tr.secured_at[0])
@@ -131,7 +131,7 @@ def test_summary_counts_a_clean_reopen_only_for_a_recovery_without_outer_contact
 
 def test_reopening_lasts_until_every_finger_is_open():
     dt = 0.04
-    tr = trial.GraspTracker(2, dt, failure_at_start=True)
+    tr = episode.GraspTracker(2, dt, failure_at_start=True)
     curled, half, open_ = [1.9, 1.9, 1.9], [0.2, 0.2, 1.0], [0.1, 0.2, 0.3]
     steps = [  # (outer contact of env 0, env 1), proximal angles of env 0, env 1
         ((False, True), curled, curled),  # env 1 hits the object while reopening
@@ -142,12 +142,12 @@ def test_reopening_lasts_until_every_finger_is_open():
     for k, (outer, p0, p1) in enumerate(steps):
         tr.update((k + 1) * dt, np.zeros(2, bool), np.array(outer), np.array([p0, p1]))
     assert tr.reopen_outer.tolist() == [True, True] and tr.outer.tolist() == [True, True]
-    tr2 = trial.GraspTracker(1, dt, failure_at_start=True)
+    tr2 = episode.GraspTracker(1, dt, failure_at_start=True)
     tr2.update(dt, np.zeros(1, bool), np.zeros(1, bool), np.array([open_]))  # opened at once
     tr2.update(2 * dt, np.zeros(1, bool), np.ones(1, bool), np.array([open_]))
     assert not tr2.reopen_outer[0] and tr2.outer[0]
     # no failure event yet (the reactive task before its push): nothing is a reopening
-    tr3 = trial.GraspTracker(1, dt, needs_failure=True)
+    tr3 = episode.GraspTracker(1, dt, needs_failure=True)
     tr3.update(dt, np.zeros(1, bool), np.ones(1, bool), np.array([curled]))
     assert not tr3.reopen_outer[0]
     tr3.failure(0, dt)  # the push starts one

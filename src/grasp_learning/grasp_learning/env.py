@@ -30,11 +30,10 @@ from grasp_perception_node.noise import add_noise
 from grasp_perception_node.observation import Perception, PerceptionResult
 from grasp_perception_node.segmentation import rgb8
 from grasp_policy_node.action_filter import ActionFilter
-from grasp_sim_node import key_states, lift
+from grasp_sim_node import episode, lift
 from grasp_sim_node import objects as objmod
 from grasp_sim_node.grasp_state import relative_speed, secured_contacts
 from grasp_sim_node.object_spec import ObjectSpec
-from grasp_sim_node.placement import sample_placement
 from grasp_sim_node.sim import GraspSim, SimConfig
 
 
@@ -115,7 +114,7 @@ class GraspVecEnv:
         """Fix the next reset of `env`: obj, kind, motion, placement, noise_seed (see `_draw`)."""
         self._forced[env] = start
 
-    def _draw(self, env: int) -> tuple[EpisodeStart, dict]:
+    def _draw(self, env: int) -> tuple[EpisodeStart, episode.Start]:
         rng = self.rngs[env]
         forced = self._forced.pop(env, {})
         cfg = self.cfg
@@ -136,38 +135,18 @@ class GraspVecEnv:
         else:
             motion = STATIC
         motion = forced.get("motion", motion)
-        spec = self.specs[obj]
-        args: dict = {}
-        if kind == NORMAL:
-            p = forced.get("placement") or sample_placement(rng, spec, motion)
-            args.update(obj_xy=p.xy, obj_yaw=p.yaw, obj_vel=p.velocity, carried_vel=p.carried)
-        else:
-            ks = key_states.KEY_STARTS[kind](rng, spec)
-            args["key"] = ks
-        return EpisodeStart(obj, kind, motion), args
+        start = episode.draw_start(rng, self.specs[obj], kind, motion, forced.get("placement"))
+        return EpisodeStart(obj, kind, motion), start
 
     def reset_envs(self, env_ids: np.ndarray) -> np.ndarray:
         """Start new episodes in env_ids; returns their first observations (k, SIZE)."""
         ids = np.asarray(env_ids, np.int64)
         for e in ids:
-            start, a = self._draw(int(e))
-            self.starts[e] = start
+            self.starts[e], start = self._draw(int(e))
             self.filter.reset([e])
-            ks = a.get("key")
-            if ks is not None:
-                key_states.reset_to(self.sim, int(e), start.obj, ks)
-                # the policy takes over from the pose the hand holds, not from an open hand
-                self.filter.lowpass.state[e] = actions.to_normalised(
-                    np.zeros(3), key_states.hold_targets(ks), self.cfg.action
-                )
-                continue
-            self.sim.reset(
-                [e],
-                [start.obj],
-                a["obj_xy"][None],
-                obj_yaw=[a["obj_yaw"]],
-                obj_vel=None if a.get("obj_vel") is None else a["obj_vel"][None],
-                carried_vel=None if a.get("carried_vel") is None else a["carried_vel"][None],
+            # a key start's policy takes over from the pose the hand holds, not an open hand
+            self.filter.lowpass.state[e] = episode.apply_start(
+                self.sim, int(e), self.starts[e].obj, start, self.cfg.action
             )
         self.perception.set_object_color(self.obj_rgb[[self.starts[e].obj for e in ids]], ids)
         q = self.sim.finger_q()[ids]

@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from grasp_learning import stats, table, trial
+from grasp_learning import stats, table
 
 # The paper's Table I (lift %, shake %, recovery s; None: not applicable), noise-free and with
 # the Eq. 7 noise. Source: ../shared/paper/reactive-reaching-and-grasping.md, section IV,
@@ -170,6 +170,7 @@ def min_recovery_time(task: str) -> float:
     closing target, a typical grasp angle)."""
     from grasp_msgs_py import hand
     from grasp_sim_node import key_states
+    from grasp_sim_node.episode import REOPENED_ANGLE
     from grasp_sim_node.grasp_state import SECURE_HOLD
 
     q = (
@@ -177,7 +178,7 @@ def min_recovery_time(task: str) -> float:
         if task == "close_fingers"
         else float(key_states.SHALLOW_TARGET)
     )
-    return 2.0 * (q - trial.REOPENED_ANGLE) / float(hand.QDOT_MAX[1]) + float(SECURE_HOLD)
+    return 2.0 * (q - REOPENED_ANGLE) / float(hand.QDOT_MAX[1]) + float(SECURE_HOLD)
 
 
 # ----------------------------------------------------------------------------- formatting

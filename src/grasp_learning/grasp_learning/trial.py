@@ -15,10 +15,10 @@ Definitions:
   key-initial-state trial) to the first secured grasp after it, in trials whose lift succeeds;
 - collision while reopening: an outer-surface (the back or side of a finger link, or the palm's
   back) hand-object contact while the hand reopens: from the failure event until every
-  finger's proximal joint has first come below REOPENED_ANGLE (never, if the fingers never
-  open: then the whole rest of the interaction); `outer_contact` also records any outer contact
-  during the whole interaction (re-grasps brush the object with a finger's side, as static
-  grasps do).
+  finger's proximal joint has first come below REOPENED_ANGLE (grasp_sim_node.episode, where
+  the tracker lives; never, if the fingers never open: then the whole rest of the
+  interaction); `outer_contact` also records any outer contact during the whole interaction
+  (re-grasps brush the object with a finger's side, as static grasps do).
 - ground travel: the path length of the object's centre of mass in the ground plane (x, y),
   summed over control steps, from the first hand-object contact to the end of the interaction
   (the start of the lift); None if the hand never touched the object. A grasp that drags its
@@ -42,10 +42,9 @@ import numpy as np
 
 from grasp_learning.config import EnvConfig, default_config
 from grasp_learning.env import GraspVecEnv
-from grasp_msgs_py import hand
 from grasp_msgs_py.services import KEY_STARTS, MOTIONS, NORMAL, STATIC
 from grasp_sim_node import lift
-from grasp_sim_node.grasp_state import SECURE_HOLD, SECURE_SPEED, relative_speed, secured_contacts
+from grasp_sim_node.episode import PROX, GraspTracker, secure_now
 from grasp_sim_node.object_spec import ObjectSpec
 from grasp_sim_node.reactive import REACTIVE_DISTANCE, REACTIVE_SPEED, hand_object_distance
 
@@ -53,8 +52,6 @@ REACTIVE = "reactive"  # a normal static start whose object is pushed as the han
 TASKS = (*MOTIONS, REACTIVE, *KEY_STARTS)  # a normal start of each motion, the push, key starts
 RECOVERY_TASKS = (REACTIVE, *KEY_STARTS)  # the tasks with a failure event to recover from
 NOISE_SIGMA = 0.01  # m, Eq. 7
-REOPENED_ANGLE = 0.5  # rad: every proximal joint below it, the hand has reopened (29 deg)
-_PROX = [hand.FINGER_JOINTS.index(f"{f}_prox") for f in hand.FINGERS]
 
 # Trial index ranges, one definition for every command (seeds follow the index).
 SELECTION_STATIC = range(0, 10)  # model selection during training: static, training objects
@@ -114,50 +111,6 @@ class TrialResult:
     def from_dict(cls, d: dict) -> TrialResult:
         """A stored result (`as_dict`); results stored before the newer fields get None."""
         return cls(**{k: v for k, v in d.items() if k in cls.__dataclass_fields__})
-
-
-class GraspTracker:
-    """Secured-grasp timing and failure bookkeeping of E trials (the definitions above)."""
-
-    def __init__(
-        self, n: int, dt: float, failure_at_start: bool = False, needs_failure: bool = False
-    ):
-        self.dt = dt
-        self.hold = np.zeros(n)
-        self.secured_at = np.full(n, np.nan)
-        self.failure_at = np.full(n, 0.0 if failure_at_start else np.nan)
-        self.needs_failure = needs_failure  # count only grasps after a failure event
-        self.outer = np.zeros(n, bool)
-        self.reopening = np.full(n, failure_at_start)  # between a failure and the open hand
-        self.reopen_outer = np.zeros(n, bool)
-
-    def update(
-        self, t: float, secure_now: np.ndarray, outer: np.ndarray, prox: np.ndarray | None = None
-    ) -> None:
-        """One control step ending at time t: the condition now, outer contacts now, the
-        proximal joint angles (E, 3) now (None: the reopening phases stay as they are)."""
-        self.outer |= outer
-        self.reopen_outer |= outer & self.reopening
-        if prox is not None:
-            self.reopening &= ~(np.asarray(prox) < REOPENED_ANGLE).all(1)
-        self.hold = np.where(secure_now, self.hold + self.dt, 0.0)
-        new = (self.hold >= SECURE_HOLD - 1e-9) & np.isnan(self.secured_at)
-        if self.needs_failure:
-            new &= np.isfinite(self.failure_at)
-        self.secured_at[new] = t
-
-    def failure(self, env: int, t: float) -> None:
-        """A failure event (the push): earlier grasps no longer count."""
-        self.failure_at[env] = t
-        self.hold[env] = 0.0
-        self.secured_at[env] = np.nan
-        self.reopening[env] = True
-
-    def recovery_time(self, env: int, lifted: bool) -> float | None:
-        fa, sa = self.failure_at[env], self.secured_at[env]
-        if not lifted or np.isnan(fa) or np.isnan(sa):
-            return None
-        return float(sa - fa)
 
 
 def reactive_push(env: GraspVecEnv, armed: np.ndarray, rngs) -> np.ndarray:
@@ -238,8 +191,8 @@ def run_trials(
         travel[moved] += np.linalg.norm(xy - xy_prev, axis=1)[moved]
         xy_prev = xy
         first_contact[active & (c.geom_counts.sum(1) > 0) & np.isnan(first_contact)] = t
-        ok = secured_contacts(c.inner_parts) & (relative_speed(env.sim) < SECURE_SPEED) & active
-        track.update(t, ok, c.outer & active, env.sim.finger_q()[:, _PROX])
+        ok = secure_now(env.sim, c.inner_parts) & active
+        track.update(t, ok, c.outer & active, env.sim.finger_q()[:, PROX])
         if task == REACTIVE and (~pushed & active).any():
             for e in reactive_push(env, ~pushed & active, push_rng):
                 pushed[e] = True
@@ -257,9 +210,6 @@ def run_trials(
         on_end(env)
     out = []
     for e, (i, s, r) in enumerate(zip(indices, seeds, res, strict=True)):
-        fa = None if np.isnan(track.failure_at[e]) else float(track.failure_at[e])
-        sa = None if np.isnan(track.secured_at[e]) else float(track.secured_at[e])
-        rec = track.recovery_time(e, r.success)
         out.append(
             TrialResult(
                 obj=spec.name,
@@ -272,11 +222,7 @@ def run_trials(
                 reason=r.reason,
                 time_held=r.time_held,
                 clearance=r.clearance,
-                secured_at=sa,
-                failure_at=fa,
-                recovery_time=rec,
-                outer_contact=bool(track.outer[e]),
-                reopen_outer_contact=None if fa is None else bool(track.reopen_outer[e]),
+                **track.outcome(e, r.success),
                 ended_early=ended[e],
                 interaction_s=float(interaction[e]),
                 first_contact_at=None if np.isnan(first_contact[e]) else float(first_contact[e]),

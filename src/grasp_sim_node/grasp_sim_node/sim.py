@@ -163,6 +163,7 @@ class GraspSim:
         self.time = b.bind("time")
         self.sensordata = b.bind("sensordata")
         self.actuator_force = b.bind("actuator_force")
+        self.qfrc_actuator = b.bind("qfrc_actuator")
         self.active = np.zeros(n_envs, dtype=np.int64)
         self.use_models()
         self.vz = np.zeros(n_envs)
@@ -431,6 +432,26 @@ class GraspSim:
     def finger_tau(self) -> np.ndarray:
         """Torques the PD layer commands on the four finger motors (N m)."""
         return self.actuator_force[:, self.act_finger].copy()
+
+    def joint_state(self, env: int = 0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """env's joint positions, velocities and efforts in `hand.ALL_JOINTS` order (m or rad,
+        m/s or rad/s, N or N m); the efforts are the PD layer's generalised actuator forces
+        (qfrc_actuator), so those of `hand.MOTOR_JOINTS` are the finger motor torques."""
+        qadr = np.concatenate([self.wrist_qadr, self.finger_qadr])
+        dadr = np.concatenate([self.wrist_dadr, self.finger_dadr])
+        return (
+            self.qpos[env, qadr].copy(),
+            self.qvel[env, dadr].copy(),
+            self.qfrc_actuator[env, dadr].copy(),
+        )
+
+    def finger_setpoints(self, env: int = 0) -> np.ndarray:
+        """The finger motors' present setpoints as finger targets (4,: spread, three proximal
+        angles; rad), the form set_command takes: holding them stops the fingers where their
+        motors are now, and a finger pressing on the object keeps pressing (its setpoint is
+        past its angle)."""
+        act = np.asarray(self.act[env, self.finger_actadr], float)
+        return np.concatenate([act[:1], act[1:] / (1.0 + hand.COUPLING)])
 
     def motor_qdot(self) -> np.ndarray:
         """Velocities of the four finger motors' joints (`hand.MOTOR_JOINTS`), rad/s."""

@@ -1,5 +1,9 @@
 """sim_node: the MuJoCo simulator (grasp_sim_node.sim.GraspSim, one environment) on ROS 2.
 
+The episode itself (its start, the secured-grasp tracker, disturbances, the lift test's record)
+is grasp_sim_node.episode, the same code the learning env and the trial runner run; this node
+keeps the clock and the lockstep, converts messages and publishes.
+
 Publishes (all on simulated time; everything of one instant carries that instant's stamp):
   /clock                          rosgraph_msgs/Clock          every joint-state tick
   /joint_states                   sensor_msgs/JointState       hand.ALL_JOINTS; effort = the PD
@@ -76,9 +80,7 @@ from std_srvs.srv import Trigger
 from grasp_msgs_py import actions, contract, hand, nodekit, qos, services, stopping, time_rule
 from grasp_msgs_py import convert as cv
 from grasp_msgs_py.nodekit import relative
-from grasp_sim_node import key_states, lift, placement
-from grasp_sim_node.grasp_state import SECURE_HOLD, SECURE_SPEED, relative_speed, secured_contacts
-from grasp_sim_node.reactive import hand_object_distance
+from grasp_sim_node import episode, lift, placement
 from grasp_sim_node.sim import GraspSim
 
 NS = 1_000_000_000
@@ -101,39 +103,6 @@ def _malloc_trim() -> None:
         ctypes.CDLL("libc.so.6").malloc_trim(0)
     except (OSError, AttributeError):
         pass
-
-
-def finger_setpoints(sim: GraspSim, env: int = 0) -> np.ndarray:
-    """The finger motors' present setpoints as finger targets (4,: spread, three proximal
-    angles; rad), the form set_command takes: holding them stops the fingers where their
-    motors are now, and a finger pressing on the object keeps pressing (its setpoint is past
-    its angle). A small accessor on GraspSim's state (finger_actadr, the tendon coupling) kept
-    here until GraspSim has one."""
-    act = np.asarray(sim.act[env, sim.finger_actadr], float)
-    return np.concatenate([act[:1], act[1:] / (1.0 + hand.COUPLING)])
-
-
-@dataclass
-class _Episode:
-    """Book-keeping of the running episode (times in ns of sim time)."""
-
-    index: int = 0
-    start_ns: int = 0
-    info: dict | None = None
-    finished: bool = False
-    hold_s: float = 0.0
-    secured: bool = False
-    secured_at_ns: int | None = None  # first secured grasp since start / the last disturbance
-    first_secured_ns: int | None = None
-    first_contact_ns: int | None = None
-    disturbed_at_ns: int | None = None
-    disturbances: int = 0
-    disturbance: dict | None = None  # the last one applied (as the service answers it)
-    armed: services.DisturbRequest | None = None  # a push waiting for its trigger distance
-    outer_contact: bool = False
-    self_collision: bool = False
-    ground: bool = False
-    lift: dict | None = None
 
 
 def _descriptor(
@@ -285,7 +254,8 @@ class SimNode(Node):
         self._build_lock = threading.Lock()  # one object build at a time, outside self._lock
         self.sim: GraspSim | None = None
         self.t_ns = 0
-        self.ep = _Episode()
+        self.ep: episode.Episode | None = None  # None until the first reset, in __init__
+        self.ep_start_ns = 0  # the running episode's start (sim time)
         self._cmd: _Command | None = None
         self._finger_targets: np.ndarray | None = None
         self._state = "starting"
@@ -438,7 +408,7 @@ class SimNode(Node):
         run here, *without* the simulator's lock, so the loop keeps its clock and topics while
         a new object is prepared (the reset then answers once it is ready). Raises on a bad
         object, before anything has changed."""
-        name = name or (self.ep.info["object"]["name"] if self.ep.info else "cube")
+        name = name or self._object_name()
         with self._build_lock:
             with self._lock:
                 if name in self._sims:
@@ -453,9 +423,6 @@ class SimNode(Node):
 
         spec = objects.load_object(name)
         sim = GraspSim([spec], n_envs=1)
-        sim.qfrc = sim.batch.bind("qfrc_actuator")
-        sim.js_qadr = np.concatenate([sim.wrist_qadr, sim.finger_qadr])
-        sim.js_dadr = np.concatenate([sim.wrist_dadr, sim.finger_dadr])
         self.counts["sims_built"] += 1
         return spec, sim
 
@@ -587,12 +554,12 @@ class SimNode(Node):
         if self.ep.finished:
             return
         cmd = self._cmd
-        if cmd is None or cmd.stamp_ns < self.ep.start_ns:
+        if cmd is None or cmd.stamp_ns < self.ep_start_ns:
             if self._finger_targets is None:  # nothing applied yet: the reset's hold stands
                 if self._state not in ("running", "waiting for commands"):
                     self._set_state("waiting for commands")
                 return
-            age = self.t_ns - self.ep.start_ns
+            age = self.t_ns - self.ep_start_ns
         else:
             age = self.t_ns - cmd.stamp_ns  # by the answered cloud's stamp, in both modes
         if cmd is None or age > self.command_timeout_ns:
@@ -603,7 +570,7 @@ class SimNode(Node):
                 f"no command for the clouds of the last {age / NS:.2f} s of sim time: wrist "
                 "stopped, fingers held where they are",
             )
-            f = finger_setpoints(self.sim)
+            f = self.sim.finger_setpoints()
             self.sim.set_command(np.zeros((1, 3)), f[None])
             self._finger_targets = f
             self._cmd = None
@@ -617,9 +584,8 @@ class SimNode(Node):
     def _end_period(self) -> None:
         self._periods += 1
         self.counts["periods"] += 1
-        if self.ep.armed is not None and not self.ep.finished:
-            self._fire_if_due()
-        self._update_contacts(self.ctrl_sub * self.dt)
+        self._fire_if_due()
+        self._update_contacts()
         if self._periods % self.cloud_every == 0:
             self._publish_clouds()
         self._steps_done += 1
@@ -629,14 +595,9 @@ class SimNode(Node):
     def _publish_tick(self) -> None:
         sim, stamp = self.sim, cv.stamp_from_ns(self.t_ns)
         self.pub_clock.publish(ClockMsg(clock=stamp))
-        eff = sim.qfrc[0, sim.js_dadr]
-        self.pub_js.publish(
-            cv.joint_state_to_msg(
-                hand.ALL_JOINTS, sim.qpos[0, sim.js_qadr], sim.qvel[0, sim.js_dadr], eff, stamp
-            )
-        )
+        self.pub_js.publish(cv.joint_state_to_msg(hand.ALL_JOINTS, *sim.joint_state(), stamp))
         _, pos = sim.palm_pose()
-        yaw = float(sim.qpos[0, sim.wrist_qadr[3]])
+        yaw = float(sim.wrist_q()[0, 3])
         self.pub_palm.publish(cv.pose_to_msg(pos[0], _yaw_quat(yaw), contract.WORLD_FRAME, stamp))
         opos, oquat = sim.object_pose()
         if np.isfinite(opos).all() and np.isfinite(oquat).all():
@@ -672,66 +633,28 @@ class SimNode(Node):
         self._last_cloud_ns = self.t_ns
         self.counts["clouds"] += 1
 
-    def _update_contacts(self, dt: float) -> None:
-        """Secured-grasp tracking (trial.py's definition) and the per-period contact state."""
-        sim, ep = self.sim, self.ep
-        c = sim.contacts()
-        inner = c.inner_parts[0]
-        sc = bool(secured_contacts(c.inner_parts)[0])
-        rel = float(relative_speed(sim)[0])
-        touching = bool(c.geom_counts[0].sum() > 0)
-        if not ep.finished:
-            if touching and ep.first_contact_ns is None:
-                ep.first_contact_ns = self.t_ns
-                self.get_logger().info(f"first hand-object contact at t = {self._ep_s():.2f} s")
-            ep.outer_contact |= bool(c.outer[0])
-            if bool(c.self_collision[0]) and not ep.self_collision:
-                self.get_logger().warning(f"self-collision at t = {self._ep_s():.2f} s")
-            if bool(c.ground[0]) and not ep.ground:
-                self.get_logger().warning(
-                    f"the hand touches the ground at t = {self._ep_s():.2f} s"
-                )
-            ep.self_collision |= bool(c.self_collision[0])
-            ep.ground |= bool(c.ground[0])
-            ok = sc and rel < SECURE_SPEED
-            ep.hold_s = ep.hold_s + dt if ok else 0.0
-            secured = ep.hold_s >= SECURE_HOLD - 1e-9
-            if secured and ep.secured_at_ns is None:
-                ep.secured_at_ns = self.t_ns
-                ep.first_secured_ns = ep.first_secured_ns or self.t_ns
-                self.get_logger().info(f"grasp secured at t = {self._ep_s():.2f} s")
-            elif secured and not ep.secured:
-                self.get_logger().info(f"grasp secured again at t = {self._ep_s():.2f} s")
-            elif ep.secured and not secured:
-                self.get_logger().info(f"grasp no longer secured at t = {self._ep_s():.2f} s")
-            ep.secured = secured
-        doc = {
-            "stamp": self.t_ns / NS,
-            "t": self._ep_s(),
-            "episode": ep.index,
-            "inner": dict(zip(hand.GRASP_PARTS, inner.tolist(), strict=True)),
-            "outer": bool(c.outer[0]),
-            "links": int(c.links[0]),
-            "secured_contacts": sc,
-            "relative_speed": rel,
-            "secured": ep.secured,
-            "secured_at": self._rel(ep.secured_at_ns),
-            "disturbed_at": self._rel(ep.disturbed_at_ns),
-            "disturbances": ep.disturbances,
-            "disturbance": ep.disturbance,
-            "armed": ep.armed is not None,
-            "self_collision": bool(c.self_collision[0]),
-            "ground": bool(c.ground[0]),
-            "finished": ep.finished,
-            "state": self._state,
-        }
+    def _update_contacts(self, track: bool = True) -> None:
+        """The period's grasp tracking (episode.Episode; track false: only the contact state,
+        at a reset or after the lift test) and its /grasp/contact_state."""
+        t = self._ep_s()
+        if track:
+            doc, log = self.ep.update(t)
+            for severity, text in log:  # one call site per severity (rclpy's rule)
+                if severity == "warning":
+                    self.get_logger().warning(text)
+                else:
+                    self.get_logger().info(text)
+        else:
+            doc = self.ep.contact_state(t)
+        doc = {"stamp": self.t_ns / NS, **doc, "state": self._state}
         self.pub_contact.publish(String(data=services.to_json(doc)))
 
     def _ep_s(self) -> float:
-        return (self.t_ns - self.ep.start_ns) / NS
+        return (self.t_ns - self.ep_start_ns) / NS
 
-    def _rel(self, ns: int | None) -> float | None:
-        return None if ns is None else (ns - self.ep.start_ns) / NS
+    def _object_name(self) -> str:
+        """The running episode's object (the default of a reset without one)."""
+        return self.ep.info["object"]["name"] if self.ep is not None else "cube"
 
     def _publish_stats(self) -> None:
         now = time.monotonic()
@@ -777,7 +700,7 @@ class SimNode(Node):
             return
         with self._cond:
             self.counts["commands"] += 1
-            if ns < self.ep.start_ns:
+            if ns < self.ep_start_ns:
                 self.counts["commands_stale_episode"] += 1  # answers a cloud of the last episode
                 return
             if self.ep.finished:  # the lift test ran: the hand holds until the next reset
@@ -837,101 +760,65 @@ class SimNode(Node):
 
     def _reset(self, req: services.ResetRequest) -> dict:
         """Start episode k + 1 (lock held). Validates everything before changing anything."""
-        name = req.object or (self.ep.info["object"]["name"] if self.ep.info else "cube")
+        name = req.object or self._object_name()
         sim = self._get_sim(name)  # may raise: nothing has changed yet
         spec = self._specs[name]
-        index = self.ep.index + 1
-        seed = req.seed if req.seed is not None else None
-        rng = np.random.default_rng(seed if seed is not None else [self.base_seed, index])
-        filter_start = np.zeros(actions.ACTION_SIZE)
-        start: dict = {"initial_state": req.initial_state, "motion": req.motion}
+        index = self.ep.index + 1 if self.ep is not None else 1
+        seed = req.seed if req.seed is not None else [self.base_seed, index]
+        if req.initial_state == services.NORMAL and req.x is not None:
+            why = services.clear_of_hand(
+                req.x,
+                req.y,
+                placement.footprint_radius(spec),
+                placement.HAND_FOOTPRINT,
+                placement.MIN_DISTANCE,
+            )
+            if why:
+                raise services.RequestError(why)
+        rng = np.random.default_rng(seed)
+        start = episode.draw_start(rng, spec, req.initial_state, req.motion)
         if req.initial_state == services.NORMAL:
-            if req.x is not None:
-                why = services.clear_of_hand(
-                    req.x,
-                    req.y,
-                    placement.footprint_radius(spec),
-                    placement.HAND_FOOTPRINT,
-                    placement.MIN_DISTANCE,
-                )
-                if why:
-                    raise services.RequestError(why)
-            pl = placement.sample_placement(rng, spec, req.motion)
-            xy = np.array([req.x, req.y]) if req.x is not None else pl.xy
-            yaw = req.yaw if req.yaw is not None else pl.yaw
-            vel = None
-            if req.motion != services.STATIC:
-                vel = (
-                    np.asarray(req.velocity)
-                    if req.velocity is not None
-                    else (pl.velocity if req.motion == services.SLIDE else pl.carried)
-                )
-            self.sim = sim
-            sim.reset(
-                [0],
-                [0],
-                xy[None],
-                obj_yaw=[yaw],
-                obj_vel=vel[None] if req.motion == services.SLIDE else None,
-                carried_vel=vel[None] if req.motion == services.CARRIED else None,
-            )
-            start.update(
-                x=float(xy[0]),
-                y=float(xy[1]),
-                yaw=float(yaw),
-                velocity=None if vel is None else vel.tolist(),
-            )
-        else:
-            ks = key_states.KEY_STARTS[req.initial_state](rng, spec)
-            self.sim = sim
-            key_states.reset_to(sim, 0, 0, ks)
-            filter_start = actions.to_normalised(np.zeros(3), key_states.hold_targets(ks))
-            start.update(
-                x=float(ks.obj_xy[0]),
-                y=float(ks.obj_xy[1]),
-                yaw=float(ks.obj_yaw),
-                velocity=None,
-                wrist=ks.wrist.tolist(),
-            )
+            start = episode.with_request(start, req.x, req.y, req.yaw, req.velocity)
+        self.sim = sim
+        filter_start = episode.apply_start(sim, 0, 0, start)
         self.dt = float(sim.dt)
         self.dt_ns = int(round(self.dt * NS))
         self.ctrl_sub = sim.cfg.n_substeps
         # sim time stays monotonic: the new episode starts one period after the last frame (a
         # key start's closing motion is part of the reset, like the offline environment's)
-        self.t_ns += self.ctrl_sub * self.dt_ns if self.ep.index else 0
-        if self.ep.armed is not None:
-            self.get_logger().info(f"the reset discards the armed push {self.ep.armed.as_dict()}")
-        self.ep = _Episode(index=index, start_ns=self.t_ns)
-        self._cmd = None
-        self._finger_targets = None
-        self._periods = 0
-        start["seed"] = seed if seed is not None else [self.base_seed, index]
+        if self.ep is not None:
+            self.t_ns += self.ctrl_sub * self.dt_ns
+            if self.ep.armed is not None:
+                self.get_logger().info(
+                    f"the reset discards the armed push {self.ep.armed.as_dict()}"
+                )
         info = {
             "episode": index,
             "reset_stamp": self.t_ns / NS,
             "reset_ns": self.t_ns,
-            "object": {
-                "name": spec.name,
-                "rgba": list(spec.rgba),
-                "mass": float(spec.mass),
-                "source": spec.source,
-                "height": spec.height,
-                "radius": spec.radius,
-            },
-            **start,
+            "object": episode.object_description(spec),
+            "initial_state": req.initial_state,
+            "motion": req.motion,
+            **start.as_dict(),
+            "seed": seed,
             "filter_start": filter_start.tolist(),
         }
-        self.ep.info = info
+        self.ep = episode.Episode(sim, index, start, info)
+        self.ep_start_ns = self.t_ns
+        self._cmd = None
+        self._finger_targets = None
+        self._periods = 0
         self.pub_object_info.publish(String(data=services.to_json(info)))
         self._publish_tick()
-        self._update_contacts(0.0)
+        self._update_contacts(track=False)
         self._publish_clouds()
         self._answered = False
         self._set_state("waiting for commands")
+        v = start.velocity
         self.get_logger().info(
-            f"episode {index}: {spec.name} at ({start['x']:.3f}, {start['y']:.3f}) yaw "
-            f"{start['yaw']:.2f}, {req.initial_state}, {req.motion}"
-            + (f" at {np.linalg.norm(start['velocity']):.2f} m/s" if start.get("velocity") else "")
+            f"episode {index}: {spec.name} at ({info['x']:.3f}, {info['y']:.3f}) yaw "
+            f"{info['yaw']:.2f}, {req.initial_state}, {req.motion}"
+            + (f" at {np.linalg.norm(v):.2f} m/s" if v is not None else "")
         )
         self._cond.notify_all()
         return info
@@ -940,19 +827,11 @@ class SimNode(Node):
         with self._cond:
             ep = self.ep
             if req.within is None:
-                out = self._apply(req)
+                out = ep.disturb(req, self._ep_s(), stamp=self.t_ns / NS)
                 self.get_logger().info(f"disturbance at t = {out['t']:.2f} s: {req.as_dict()}")
                 return services.fill_response(response, True, out)
-            if ep.finished:
-                why = f"episode {ep.index} is finished (lift test ran): nothing to arm"
-                self._refuse(contract.SRV_DISTURB)
-                self.get_logger().error(f"/grasp/disturb refused: {why}")
-                return services.fill_response(response, False, why)
-            if ep.armed is not None:
-                why = (
-                    f"a push is armed already ({ep.armed.as_dict()}); it fires, or a reset "
-                    "discards it"
-                )
+            why = ep.refuse_arm()
+            if why is not None:
                 self._refuse(contract.SRV_DISTURB)
                 self.get_logger().error(f"/grasp/disturb refused: {why}")
                 return services.fill_response(response, False, why)
@@ -973,55 +852,16 @@ class SimNode(Node):
 
     def _fire_if_due(self) -> None:
         """An armed push fires at the end of the first period within its distance (lock held)."""
-        req, t = self.ep.armed, self._ep_s()
-        d = float(hand_object_distance(self.sim, [0])[0])
-        if d >= req.within and (req.latest is None or t < req.latest - 1e-9):
-            return
-        self.ep.armed = None
-        out = self._apply(req)
-        out["distance"] = d
-        self.get_logger().info(
-            f"armed push fired at t = {t:.2f} s, hand-object distance "
-            f"{d * 100:.1f} cm: {out['vector']} m/s (world)"
-        )
-
-    def _apply(self, req: services.DisturbRequest) -> dict:
-        """Apply a disturbance now (lock held); returns what the service answers with, the
-        vector in the world frame."""
-        sim, ep = self.sim, self.ep
-        mass = float(sim.obj_mass[sim.active[0]])
-        out = {
-            **req.as_dict(),
-            "episode": ep.index,
-            "stamp": self.t_ns / NS,
-            "t": self._ep_s(),
-            "mass": mass,
-        }
-        vec = None if req.vector is None else np.asarray(req.vector, dtype=float)
-        if vec is not None and req.frame == "palm":  # palm x = approach direction, z up
-            vec = hand.yaw_matrix(float(sim.qpos[0, sim.wrist_qadr[3]])) @ vec
-            out["vector"] = vec.tolist()
-        if req.kind == "push":
-            if not req.duration:
-                sim.push([0], vec[None])
-            else:  # the same velocity change, spread over `duration` as a constant force
-                force = mass * vec / req.duration
-                sim.apply_force([0], force[None], req.duration)
-                out["force"] = force.tolist()
-        elif req.kind == "force":
-            sim.apply_force([0], vec[None], req.duration)
-        else:
-            quat = None if req.quat is None else np.asarray(req.quat)[None]
-            sim.teleport([0], np.asarray(req.position)[None], quat)
-        ep.disturbances += 1
-        ep.disturbed_at_ns = self.t_ns
-        ep.disturbance = out
-        ep.hold_s, ep.secured, ep.secured_at_ns = 0.0, False, None
-        return out
+        out = self.ep.fire_if_due(self._ep_s(), stamp=self.t_ns / NS)
+        if out is not None:
+            self.get_logger().info(
+                f"armed push fired at t = {out['t']:.2f} s, hand-object distance "
+                f"{out['distance'] * 100:.1f} cm: {out['vector']} m/s (world)"
+            )
 
     def _lift(self, req: services.LiftRequest, response):
         with self._cond:
-            ep, sim = self.ep, self.sim
+            ep = self.ep
             if ep.finished:
                 why = (
                     f"the lift test already ran in episode {ep.index}; call "
@@ -1030,59 +870,23 @@ class SimNode(Node):
                 self._refuse(contract.SRV_LIFT_TEST)
                 self.get_logger().error(f"/grasp/lift_test refused: {why}")
                 return services.fill_response(response, False, why)
-            c = sim.contacts()
-            before = {
-                "inner": dict(zip(hand.GRASP_PARTS, c.inner_parts[0].tolist(), strict=True)),
-                "links": int(c.links[0]),
-                "secured": ep.secured,
-                "secured_contacts": bool(secured_contacts(c.inner_parts)[0]),
-            }
-            interaction = self._ep_s()
-            ep.finished = True
             if ep.armed is not None:
                 self.get_logger().warning(
                     f"the lift test discards the armed push {ep.armed.as_dict()}"
                 )
-                ep.armed = None
+            interaction = self._ep_s()
             self._set_state("lift test", f"{req.test} at t = {interaction:.2f} s")
             wall = time.monotonic()
-            res = lift.lift_test(
-                sim, shake=req.test == "shake", rng=np.random.default_rng(req.seed)
-            )[0]
-            wall = time.monotonic() - wall
+            out = ep.lift_test(req.test, req.seed, interaction)
+            out["wall_s"] = time.monotonic() - wall
             self.t_ns += int(round(lift.DURATION * NS))
-            sa, da = self._rel(ep.secured_at_ns), self._rel(ep.disturbed_at_ns)
-            out = {
-                **res.as_dict(),
-                "test": req.test,
-                "seed": req.seed,
-                "episode": ep.index,
-                "object": ep.info["object"]["name"],
-                "interaction_s": interaction,
-                "before": before,
-                "first_contact_at": self._rel(ep.first_contact_ns),
-                "first_secured_at": self._rel(ep.first_secured_ns),
-                "secured_at": sa,
-                "disturbed_at": da,
-                "disturbances": ep.disturbances,
-                "recovery_time": (sa - da)
-                if (res.success and sa is not None and da is not None and sa >= da)
-                else None,
-                "outer_contact": ep.outer_contact,
-                "self_collision": ep.self_collision,
-                "ground": ep.ground,
-                "wall_s": wall,
-            }
-            if req.test == "shake":
-                out["shake_forces"] = res.shake_forces
-            ep.lift = out
             self._publish_tick()
-            self._update_contacts(0.0)
+            self._update_contacts(track=False)
             self._publish_clouds()
             self._set_state(
                 "finished",
-                f"lift test {'passed' if res.success else 'failed'} "
-                f"({res.reason}); commands are ignored until {contract.SRV_RESET}",
+                f"lift test {'passed' if out['success'] else 'failed'} "
+                f"({out['reason']}); commands are ignored until {contract.SRV_RESET}",
             )
             self._cond.notify_all()
         return services.fill_response(response, True, out)
