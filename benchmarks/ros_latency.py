@@ -30,7 +30,7 @@ from pathlib import Path
 import numpy as np
 
 REPO = Path(__file__).resolve().parents[1]
-PARAMS = REPO / "config" / "stack.yaml"
+PARAMS = REPO / "src" / "grasp_bringup" / "config" / "stack.yaml"
 
 
 def _ros_setup(domain: int) -> None:
@@ -155,7 +155,8 @@ def set_rtf(client, value: float) -> None:
 
 
 def run_stack(domain: int, seconds: float, overrides: dict) -> dict:
-    from grasp_msgs_py.launcher import StackClient, start_node, stop_children
+    from grasp_bringup.processes import start_node, stop_children
+    from grasp_bringup.stack_client import StackClient
 
     out: dict = {}
     children = [start_node(exe, domain, PARAMS, ov, keep=200) for exe, ov in overrides.items()]
@@ -200,7 +201,8 @@ def run_stack(domain: int, seconds: float, overrides: dict) -> dict:
 
 def run_lockstep(domain: int, seconds: float, overrides: dict) -> float:
     """Sim seconds per wall second with lockstep on commands, uncapped."""
-    from grasp_msgs_py.launcher import StackClient, start_node, stop_children
+    from grasp_bringup.processes import start_node, stop_children
+    from grasp_bringup.stack_client import StackClient
 
     children = [start_node(exe, domain, PARAMS, ov, keep=200) for exe, ov in overrides.items()]
     client = StackClient(domain_id=domain, name="latency_bench_lockstep")
@@ -222,9 +224,9 @@ def run_bare(domain: int, seconds: float, points: int) -> np.ndarray:
     """Latency through two bare relays with the stack's message sizes, at 25 Hz."""
     from sensor_msgs.msg import PointCloud2
 
+    from grasp_bringup.stack_client import StackClient
     from grasp_msgs_py import contract, qos
     from grasp_msgs_py import convert as cv
-    from grasp_msgs_py.launcher import StackClient
 
     env = dict(os.environ)
     env.pop("_ROS_WHEELS_BOOTSTRAP_COMPLETE", None)

@@ -40,7 +40,7 @@ import numpy as np
 from grasp_msgs_py import time_rule
 
 REPO = Path(__file__).resolve().parents[1]
-PARAMS = REPO / "config" / "stack.yaml"
+PARAMS = REPO / "src" / "grasp_bringup" / "config" / "stack.yaml"
 OBJECTS = (  # more than the default sim_cache_size (4)
     "cube",
     "005_tomato_soup_can",
@@ -189,8 +189,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", type=Path, default=None, help="JSON summary")
     args = ap.parse_args(argv)
 
+    from grasp_bringup.processes import start_node, stop_children
+    from grasp_bringup.stack_client import StackClient
     from grasp_msgs_py import contract
-    from grasp_msgs_py.launcher import StackClient, start_node, stop_children
 
     contract.apply_ros_env(args.domain_id)
     overrides = {

@@ -13,7 +13,8 @@ export ROS_DOMAIN_ID="${ROS_DOMAIN_ID:-42}"  # the demo's own domain, never the 
 export MUJOCO_GL="${MUJOCO_GL:-egl}"
 export PATH="$REPO/.venv/bin:$PATH"
 
-# The three nodes as separate processes with config/stack.yaml: a carried object, a push through
-# /grasp/disturb once the hand is close, a secured re-grasp, the lift test through /grasp/lift_test.
+# The three nodes as separate processes with src/grasp_bringup/config/stack.yaml: a carried
+# object, a push through /grasp/disturb once the hand is close, a secured re-grasp, the lift test
+# through /grasp/lift_test.
 # The learned policy in models/ppo_grasp is used when present, else the scripted baseline.
 exec grasp_launch --headless --scenario demo "$@"

@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # One-time (and idempotent) setup: system libraries, .venv with the pinned requirements, and the
-# five ament_python packages installed editable into .venv so their executables are on its PATH.
+# six ament_python packages installed editable into .venv so their executables are on its PATH.
 # Re-running is quick: each step is skipped when its stamp/check says it is already done.
 set -euo pipefail
 
@@ -8,7 +8,7 @@ REPO="$(cd -- "$(dirname -- "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$REPO"
 
 VENV="$REPO/.venv"
-PACKAGES=(grasp_msgs_py grasp_sim_node grasp_perception_node grasp_policy_node grasp_learning)
+PACKAGES=(grasp_msgs_py grasp_sim_node grasp_perception_node grasp_policy_node grasp_learning grasp_bringup)
 APT_PACKAGES=(libusb-1.0-0 libosmesa6)  # libusb: open3d; OSMesa: MuJoCo's software GL fallback
 
 log() { printf '[setup] %s\n' "$*"; }
@@ -93,7 +93,7 @@ for p in "${PACKAGES[@]}"; do
 done
 shopt -u nullglob
 pkg_hash="$(hash_files "${pkg_files[@]}")"
-installed() {  # are all five distributions registered in .venv?
+installed() {  # are all six distributions registered in .venv?
     "$VENV/bin/python" -c 'import importlib.metadata as m, sys; [m.distribution(p) for p in sys.argv[1:]]' \
         "${PACKAGES[@]}" 2>/dev/null
 }

@@ -13,14 +13,15 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from grasp_bringup.processes import PARAMS_IN_TREE, start_node, stop_children
+from grasp_bringup.stack_client import StackClient
 from grasp_msgs_py import contract, hand, obs_layout, qos, services
 from grasp_msgs_py import convert as cv
-from grasp_msgs_py.launcher import StackClient, start_node, stop_children
 
 pytestmark = pytest.mark.slow  # node processes (the fast tier: -m "not slow")
 
 REPO = Path(__file__).resolve().parents[1]
-PARAMS = REPO / "config" / "stack.yaml"
+PARAMS = REPO / PARAMS_IN_TREE
 DOMAINS = {"sim_node": 81, "perception_node": 82, "policy_node": 83}
 OVERRIDES = {
     "sim_node": ["lockstep:=false", "lockstep_on_command:=false", "real_time_factor:=1.0"],

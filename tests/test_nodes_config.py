@@ -79,10 +79,10 @@ def test_package_yaml_matches_the_declared_defaults(context, name: str) -> None:
 
 
 def test_stack_yaml_names_only_declared_parameters() -> None:
-    doc = yaml.safe_load((REPO / "config" / "stack.yaml").read_text())
+    doc = yaml.safe_load((REPO / "src" / "grasp_bringup" / "config" / "stack.yaml").read_text())
     assert set(doc) == set(NODES)
     for name, (pkg, _, _) in NODES.items():
         own = yaml.safe_load((REPO / "src" / pkg / "config" / f"{name}.yaml").read_text())
         allowed = set(own[name]["ros__parameters"]) | IMPLICIT
         extra = set(doc[name]["ros__parameters"]) - allowed
-        assert not extra, f"config/stack.yaml sets unknown {name} parameters {sorted(extra)}"
+        assert not extra, f"stack.yaml sets unknown {name} parameters {sorted(extra)}"

@@ -1,4 +1,4 @@
-"""Issue 17: the three nodes as processes (config/stack.yaml: lockstep on commands) against what
+"""Issue 17: the three nodes as processes (the stack.yaml: lockstep on commands) against what
 a real ROS graph does to them: odd stamps, foreign messages, values beyond float32, stale
 commands, a dead partner, restarts. After each bad input the stack must keep answering valid
 input (the next real cloud gets its command, within a few control periods of simulated time)
@@ -18,14 +18,15 @@ import numpy as np
 import pytest
 from ros_domain import set_ros_domain
 
+from grasp_bringup.processes import PARAMS_IN_TREE, start_node, stop_children
+from grasp_bringup.stack_client import StackClient
 from grasp_msgs_py import contract, obs_layout, qos, services, time_rule
 from grasp_msgs_py import convert as cv
-from grasp_msgs_py.launcher import StackClient, start_node, stop_children
 
 pytestmark = pytest.mark.slow  # node processes (the fast tier: -m "not slow")
 
 REPO = Path(__file__).resolve().parents[1]
-PARAMS = REPO / "config" / "stack.yaml"
+PARAMS = REPO / PARAMS_IN_TREE
 DOMAIN_ID = 91  # (92, 93: the namespaced stacks' test)
 OVERRIDES = {
     "sim_node": ["real_time_factor:=2.0"],

@@ -12,13 +12,14 @@ import numpy as np
 import pytest
 from ros_domain import set_ros_domain
 
+from grasp_bringup.processes import PARAMS_IN_TREE, start_node, stop_children
+from grasp_bringup.stack_client import StackClient
 from grasp_msgs_py import contract, qos
-from grasp_msgs_py.launcher import StackClient, start_node, stop_children
 
 pytestmark = pytest.mark.slow  # a node process and a mesh to process (~5-20 s)
 
 REPO = Path(__file__).resolve().parents[1]
-PARAMS = REPO / "config" / "stack.yaml"
+PARAMS = REPO / PARAMS_IN_TREE
 DOMAIN_ID = 93
 GUARD_S = 180.0  # hang guard (wall s)
 # The longest wait between joint states while the mesh is processed, as a share of the reset's

@@ -12,13 +12,14 @@ from pathlib import Path
 import pytest
 from ros_domain import set_ros_domain
 
+from grasp_bringup.processes import PARAMS_IN_TREE, start_node, stop_children
+from grasp_bringup.stack_client import StackClient
 from grasp_msgs_py import contract, nodekit
-from grasp_msgs_py.launcher import StackClient, start_node, stop_children
 
 pytestmark = pytest.mark.slow  # six node processes
 
 REPO = Path(__file__).resolve().parents[1]
-PARAMS = REPO / "config" / "stack.yaml"
+PARAMS = REPO / PARAMS_IN_TREE
 DOMAIN_ID = 92
 SPACES = ("/robot1", "/robot2")
 OVERRIDES = {

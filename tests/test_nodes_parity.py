@@ -20,15 +20,16 @@ import numpy as np
 import pytest
 from ros_domain import set_ros_domain
 
+from grasp_bringup.processes import PARAMS_IN_TREE, start_node, stop_children
+from grasp_bringup.stack_client import StackClient
 from grasp_msgs_py import contract, obs_layout, qos
 from grasp_msgs_py import convert as cv
-from grasp_msgs_py.launcher import StackClient, start_node, stop_children
 
 DOMAIN_ID = 77  # and 78 (full-frame clouds)
 pytestmark = pytest.mark.slow  # node processes (the fast tier: -m "not slow")
 
 REPO = Path(__file__).resolve().parents[1]
-PARAMS = REPO / "config" / "stack.yaml"
+PARAMS = REPO / PARAMS_IN_TREE
 START = {"x": 0.3, "y": 0.05, "yaw": 0.2}
 PUSH = [-0.3, 0.1, 0.0]  # m/s in the palm frame: into the hand and sideways, so it still closes
 STEPS = 55  # 2.2 s: approach, first contacts, closing
@@ -84,10 +85,11 @@ def test_stack_observation_equals_offline_env(nodes) -> None:
     from grasp_learning.config import default_config
     from grasp_learning.env import GraspEnv
     from grasp_msgs_py import hand
+    from grasp_msgs_py.services import REACTIVE_DISTANCE
     from grasp_policy_node.action_filter import ActionFilter
     from grasp_sim_node import objects
     from grasp_sim_node.placement import Placement
-    from grasp_sim_node.reactive import REACTIVE_DISTANCE, hand_object_distance
+    from grasp_sim_node.reactive import hand_object_distance
 
     client, children = nodes
     got: dict[int, np.ndarray] = {}

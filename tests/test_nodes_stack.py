@@ -1,5 +1,5 @@
 """End to end: sim_node, perception_node and policy_node as separate processes (the shipped
-config/stack.yaml: lockstep on commands, uncapped here), driven through the services.
+grasp_bringup stack.yaml: lockstep on commands, uncapped here), driven through the services.
 
 With the scripted baseline always; with the learned policy when models/ppo_grasp holds one
 (skipped with the reason otherwise). Checked: the stack grasps the cube and the lift test via
@@ -19,21 +19,17 @@ import numpy as np
 import pytest
 from ros_domain import set_ros_domain
 
+from grasp_bringup.demo import DemoOptions, run_demo
+from grasp_bringup.launcher import EXIT_OK
+from grasp_bringup.processes import NODES, PARAMS_IN_TREE, start_node, stop_children
+from grasp_bringup.stack_client import StackClient
 from grasp_msgs_py import contract
-from grasp_msgs_py.launcher import (
-    EXIT_OK,
-    DemoOptions,
-    StackClient,
-    run_demo,
-    start_node,
-    stop_children,
-)
 
 REPO = Path(__file__).resolve().parents[1]
-PARAMS = REPO / "config" / "stack.yaml"
+PARAMS = REPO / PARAMS_IN_TREE
 MODEL = REPO / "models" / "ppo_grasp"
 DOMAINS = {"scripted": 85, "learned": 86, "launcher": 87}
-EPISODE_S = 8.0  # the interaction's length in training and in the trial runner
+EPISODE_S = contract.EPISODE_S  # the interaction's length in training and in the trial runner
 # The reactive scenario: a carried cube, pushed by the simulator once the hand is within 2 cm (the
 # trial runner's trigger, grasp_sim_node.reactive), so the same scenario every run; its seed and
 # push are the demo's, one that the scripted baseline and the shipped policy both recover from
@@ -190,22 +186,21 @@ def test_inject_disturbance_example(stack) -> None:
 
 
 def test_launch_file_matches_the_launcher() -> None:
-    """launch/grasp_stack.launch.py (full ROS installs) starts what grasp_launch starts."""
+    """launch/grasp_stack.launch.py (full ROS installs) starts what grasp_launch starts, with
+    the parameter file grasp_launch uses (both installed with grasp_bringup)."""
     import ast
 
-    from grasp_msgs_py import launcher
-
-    src = (REPO / "src" / "grasp_msgs_py" / "launch" / "grasp_stack.launch.py").read_text()
+    bringup = REPO / "src" / "grasp_bringup"
+    src = (bringup / "launch" / "grasp_stack.launch.py").read_text()
     tree = ast.parse(src)
     nodes = next(
         ast.literal_eval(n.value)
         for n in ast.walk(tree)
         if isinstance(n, ast.Assign) and getattr(n.targets[0], "id", "") == "NODES"
     )
-    assert tuple(nodes) == tuple((pkg, exe) for _, pkg, exe in launcher.NODES)
-    assert '"config", "stack.yaml"' in src
-    link = REPO / "src" / "grasp_msgs_py" / "config" / "stack.yaml"
-    assert link.resolve() == PARAMS.resolve(), "the installed stack.yaml must be config/stack.yaml"
+    assert tuple(nodes) == tuple((pkg, exe) for _, pkg, exe in NODES)
+    assert 'get_package_share_directory("grasp_bringup"), "config", "stack.yaml"' in src
+    assert PARAMS == bringup / "config" / "stack.yaml" and PARAMS.is_file()
 
 
 @pytest.mark.slow

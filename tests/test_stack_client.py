@@ -10,8 +10,8 @@ import time
 import pytest
 from ros_domain import set_ros_domain
 
+from grasp_bringup.stack_client import StackClient
 from grasp_msgs_py import qos
-from grasp_msgs_py.launcher import StackClient
 
 DOMAIN_ID = 94
 

@@ -3,7 +3,7 @@
 <package format="3">
   <name>grasp_msgs_py</name>
   <version>0.1.0</version>
-  <description>Shared definitions of the grasp stack: Barrett hand model, observation layout, topic and parameter names, plus the grasp_topic tool and the grasp_launch launcher.</description>
+  <description>Shared definitions of the grasp stack: Barrett hand model, observation layout, topic and parameter names, plus the grasp_topic tool.</description>
   <maintainer email="grasp@example.com">Grasp stack team</maintainer>
   <license>Apache-2.0</license>
 
@@ -18,13 +18,9 @@
   <exec_depend>rosgraph_msgs</exec_depend>
   <exec_depend>visualization_msgs</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
-  <!-- launch/grasp_stack.launch.py (ros2 launch) -->
-  <exec_depend>launch</exec_depend>
-  <exec_depend>launch_ros</exec_depend>
 
   <!-- Python libraries with rosdep keys -->
   <exec_depend>python3-numpy</exec_depend>
-  <exec_depend>python3-yaml</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
 

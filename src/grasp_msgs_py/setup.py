@@ -1,16 +1,6 @@
-import os
-from glob import glob
-
 from setuptools import find_namespace_packages, setup
 
 PACKAGE = "grasp_msgs_py"
-HERE = os.path.dirname(os.path.abspath(__file__))
-
-
-def share(folder, pattern):
-    """(install dir, files) for share/<pkg>/<folder>, globbed so later additions are picked up."""
-    files = sorted(os.path.relpath(f, HERE) for f in glob(os.path.join(HERE, folder, pattern)))
-    return [(os.path.join("share", PACKAGE, folder), files)] if files else []
 
 
 setup(
@@ -24,8 +14,6 @@ setup(
     data_files=[
         ("share/ament_index/resource_index/packages", ["resource/" + PACKAGE]),
         ("share/" + PACKAGE, ["package.xml"]),
-        *share("config", "*.yaml"),
-        *share("launch", "*.py"),
     ],
     # ROS convention: real dependencies come from package.xml / requirements.txt
     install_requires=["setuptools"],
@@ -38,7 +26,6 @@ setup(
     entry_points={
         "console_scripts": [
             "grasp_topic = grasp_msgs_py.topic_tool:main",
-            "grasp_launch = grasp_msgs_py.launcher:main",
         ],
     },
 )

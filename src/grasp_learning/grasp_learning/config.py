@@ -34,7 +34,7 @@ EXTRA_REWARD_SCALES = {
 
 @dataclass
 class EnvConfig:
-    episode_seconds: float = 8.0  # the paper's 8 s of interaction
+    episode_seconds: float = contract.EPISODE_S  # the paper's 8 s of interaction
     # A training lift phase after the interaction (0 = none, the paper's episodes): the wrist
     # rises as in the lift test (LIFT_SPEED up to LIFT_HEIGHT, then holds), so that a grasp that
     # only presses the object onto the ground is seen to fail.

@@ -42,11 +42,18 @@ import numpy as np
 
 from grasp_learning.config import EnvConfig, default_config
 from grasp_learning.env import GraspVecEnv
-from grasp_msgs_py.services import KEY_STARTS, MOTIONS, NORMAL, STATIC
+from grasp_msgs_py.services import (
+    KEY_STARTS,
+    MOTIONS,
+    NORMAL,
+    REACTIVE_DISTANCE,
+    REACTIVE_SPEED,
+    STATIC,
+)
 from grasp_sim_node import lift
 from grasp_sim_node.episode import PROX, GraspTracker, secure_now
 from grasp_sim_node.object_spec import ObjectSpec
-from grasp_sim_node.reactive import REACTIVE_DISTANCE, REACTIVE_SPEED, hand_object_distance
+from grasp_sim_node.reactive import hand_object_distance
 
 REACTIVE = "reactive"  # a normal static start whose object is pushed as the hand comes near
 TASKS = (*MOTIONS, REACTIVE, *KEY_STARTS)  # a normal start of each motion, the push, key starts

@@ -105,6 +105,7 @@ HOLD_FRAME = "hold"
 # --- timing: the one definition of the physics step, the substeps and the policy rate --------
 PHYSICS_DT = 0.002  # s: MuJoCo's timestep (the scene's MJCF), the PD layer's 500 Hz
 N_SUBSTEPS = 20  # physics steps per control period (default of SimConfig and EnvConfig)
+EPISODE_S = 8.0  # s of interaction per episode (the paper's), before the lift test
 
 # --- rates (Hz) ------------------------------------------------------------------------------
 POLICY_RATE_HZ = 1.0 / (PHYSICS_DT * N_SUBSTEPS)  # 25 Hz: one command per cloud

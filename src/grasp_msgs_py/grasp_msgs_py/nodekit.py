@@ -21,7 +21,7 @@ def relative(name: str) -> str:
     """The contract's name as a relative one ("/grasp/observation" -> "grasp/observation"):
     it resolves to the same name in the root namespace and to /robot1/grasp/observation for a
     node started in /robot1. /clock stays absolute (rclpy's TimeSource subscribes to "/clock";
-    a namespaced stack remaps it, see launcher.namespace_args)."""
+    a namespaced stack remaps it, see grasp_bringup.processes.namespace_args)."""
     return name if name == "/clock" else name.lstrip("/")
 
 

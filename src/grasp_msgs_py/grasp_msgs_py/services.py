@@ -72,6 +72,11 @@ INITIAL_STATES = (NORMAL, *KEY_STARTS)
 DISTURB_KINDS = ("push", "force", "teleport")
 FRAMES = ("world", "palm")  # of a disturbance's vector
 MAX_WITHIN = 0.5  # m: the largest trigger distance of an armed push
+# The reactive task's push (the trial runner's, the demo's and the node tests' armed push): a
+# horizontal velocity change once the hand's key points are this close to the object's surface.
+REACTIVE_DISTANCE = 0.02  # m
+REACTIVE_SPEED = 1.25  # m/s
+LIFT_TEST_S = 10.0  # s of sim time a lift (or shake) test takes, from the start of the rise
 LIFT_TESTS = ("lift", "shake")
 MESH_SUFFIXES = (".stl", ".obj")  # the mesh files grasp_sim_node.objects reads (one definition)
 

@@ -14,11 +14,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from grasp_msgs_py.services import LIFT_TEST_S
 from grasp_sim_node.sim import GraspSim
 
 LIFT_HEIGHT = 0.15  # m, the wrist's rise (the training lift phase's too)
 LIFT_SPEED = 0.1  # m/s, its rate
-DURATION = 10.0  # s from the start of the lift
+DURATION = LIFT_TEST_S  # s from the start of the lift
 MIN_CLEARANCE = 0.05  # m, object's lowest point above the ground at the end
 MIN_LINKS = 2
 SHAKE_FORCE = 12.0  # N

@@ -1,4 +1,5 @@
-"""The reactive task's push: its trigger distance, its speed and the distance it is timed by.
+"""The distance the reactive task's push is timed by (its trigger distance and speed are
+grasp_msgs_py.services.REACTIVE_DISTANCE and REACTIVE_SPEED).
 
 One definition for the trial runner's reactive task (and the DAgger collection that reuses it)
 and for the simulator node's armed push (`/grasp/disturb` with `within`), so that a push through
@@ -12,8 +13,6 @@ import numpy as np
 from grasp_msgs_py import hand
 from grasp_sim_node.sim import GraspSim
 
-REACTIVE_DISTANCE = 0.02  # m: hand-object distance that triggers the reactive push
-REACTIVE_SPEED = 1.25  # m/s: its horizontal velocity change
 MAX_VERTICES = 3000  # the object's surface is sampled down to about this many mesh vertices
 
 

@@ -1,6 +1,6 @@
-# The stack's one parameter file: grasp_launch (grasp_msgs_py.launcher) and
-# src/grasp_msgs_py/launch/grasp_stack.launch.py start the three nodes with
-#   --ros-args --params-file config/stack.yaml
+# The stack's one parameter file: grasp_launch (grasp_bringup.launcher) and
+# src/grasp_bringup/launch/grasp_stack.launch.py start the three nodes with
+#   --ros-args --params-file src/grasp_bringup/config/stack.yaml
 # Node defaults (and what each parameter does) are in src/<package>/config/<node>.yaml.
 # Overrides: grasp_launch --set sim_node:real_time_factor:=2.0 (or --free-running, --policy ...).
 

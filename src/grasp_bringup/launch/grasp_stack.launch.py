@@ -1,7 +1,7 @@
-"""ros2 launch grasp_msgs_py grasp_stack.launch.py [params_file:=...] [policy:=scripted]
+"""ros2 launch grasp_bringup grasp_stack.launch.py [params_file:=...] [policy:=scripted]
 
 For full ROS 2 installs (launch_ros): the same three executables with the same parameter file
-as grasp_launch (grasp_msgs_py.launcher), which is what to use with the pip-installed wheels.
+as grasp_launch (grasp_bringup.launcher), which is what to use with the pip-installed wheels.
 Only the nodes are started; the scenarios (demo) are grasp_launch's. Keep NODES and the
 parameter file in step with the launcher.
 """
@@ -14,7 +14,7 @@ from launch.actions import DeclareLaunchArgument
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
-NODES = (  # (package, executable = node name): as grasp_msgs_py.launcher.NODES
+NODES = (  # (package, executable = node name): as grasp_bringup.processes.NODES
     ("grasp_sim_node", "sim_node"),
     ("grasp_perception_node", "perception_node"),
     ("grasp_policy_node", "policy_node"),
@@ -23,8 +23,8 @@ NODES = (  # (package, executable = node name): as grasp_msgs_py.launcher.NODES
 
 def generate_launch_description():
     default_params = os.path.join(
-        get_package_share_directory("grasp_msgs_py"), "config", "stack.yaml"
-    )  # installed from src/grasp_msgs_py/config/stack.yaml -> config/stack.yaml
+        get_package_share_directory("grasp_bringup"), "config", "stack.yaml"
+    )  # installed from src/grasp_bringup/config/stack.yaml
     params = LaunchConfiguration("params_file")
     policy = LaunchConfiguration("policy")
     nodes = []
