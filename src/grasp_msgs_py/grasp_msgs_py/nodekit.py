@@ -1,5 +1,7 @@
-"""What the three nodes do the same way on ROS: the simulator's clock and its jumps, /diagnostics,
-warnings about parameters nobody declared, `--help` without starting a node, relative names.
+"""What the three nodes do the same way on ROS: parameter descriptors, ~/stats and /diagnostics,
+`main` (--help without starting a node, one clear line and exit 1 for a start-up error, exit 0
+on Ctrl-C or SIGTERM), the simulator's clock and its jumps, warnings about parameters nobody
+declared, relative names.
 
 The time rule itself (what a stamp ahead of or behind the clock means) is `time_rule`, ROS-free.
 """
@@ -118,6 +120,105 @@ def help_requested(argv: list[str] | None, doc: str, params_file: str) -> bool:
         "Usage: <node> [--ros-args --params-file FILE -p NAME:=VALUE -r __ns:=/robot1 ...]"
     )
     return True
+
+
+def descriptor(
+    description: str, lo: float | None = None, hi: float | None = None, read_only: bool = True
+) -> Any:
+    """A parameter's descriptor: its description (`ros2 param describe`), whether it may change
+    at run time, and its floating-point range [lo, hi] when lo is given."""
+    from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
+
+    d = ParameterDescriptor(description=description, read_only=read_only)
+    if lo is not None:
+        d.floating_point_range = [FloatingPointRange(from_value=lo, to_value=hi, step=0.0)]
+    return d
+
+
+class Stats:
+    """A node's ~/stats (std_msgs/String JSON of its counters) and its /diagnostics status, every
+    `period_s` of wall time (a steady clock: they report while sim time stands still), and one
+    warning each time more inputs were dropped. `report()` returns the stats document, whether
+    the node is degraded (waiting, holding, stale) and the diagnostic values."""
+
+    def __init__(
+        self,
+        node: Any,
+        drops: Any,
+        period_s: float,
+        report: Callable[[], tuple[dict, bool, Mapping[str, Any]]],
+    ) -> None:
+        from rclpy.clock import Clock, ClockType
+        from std_msgs.msg import String
+
+        from grasp_msgs_py import qos, services
+
+        self.node, self.drops, self.report = node, drops, report
+        self.pub = node.create_publisher(String, services.STATS, qos.STATE_QOS)
+        self.diagnostics = Diagnostics(node)
+        self._logged_drops = 0
+        node.create_timer(period_s, self.publish, clock=Clock(clock_type=ClockType.STEADY_TIME))
+
+    def publish(self) -> None:
+        from std_msgs.msg import String
+
+        from grasp_msgs_py import services
+
+        doc, degraded, values = self.report()
+        self.pub.publish(String(data=services.to_json(doc)))
+        total = self.drops.total()
+        self.diagnostics.publish(doc["state"], degraded, values, total)
+        if total > self._logged_drops:
+            self.node.get_logger().warning(f"dropped inputs so far: {dict(self.drops.counts)}")
+            self._logged_drops = total
+
+
+def run(
+    make: Callable[[], Any],
+    name: str,
+    argv: list[str] | None,
+    doc: str,
+    params_file: str,
+    executor: Callable[[], Any] | None = None,
+    clean_errors: tuple[type[BaseException], ...] = (),
+) -> int:
+    """A node's `main`: --help prints `doc` and starts nothing; otherwise make the node and spin
+    it (on the executor `executor()` makes after rclpy's init; default rclpy's) until Ctrl-C or
+    SIGTERM (exit 0). A start-up error is one fatal line and exit 1 (`clean_errors`: their
+    message alone, no type); so is a node whose `_failed` is set when it stops. The node's
+    `close()`, if any, runs before it is destroyed."""
+    import rclpy
+    from rclpy.executors import ExternalShutdownException
+
+    from grasp_msgs_py import stopping
+
+    if help_requested(argv, doc, params_file):
+        return 0
+    stopping.init(argv)
+    node = None
+    rc = 0
+    try:
+        node = make()
+        rclpy.spin(node, executor=None if executor is None else executor())
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except clean_errors as e:
+        rclpy.logging.get_logger(name).fatal(str(e))
+        rc = 1
+    except Exception as e:  # noqa: BLE001 - start-up errors: one clear line, exit 1
+        if not stopping.requested():  # else Ctrl-C surfacing from rclpy's C++ code: a stop
+            rclpy.logging.get_logger(name).fatal(f"{type(e).__name__}: {e}")
+            rc = 1
+    finally:
+        if node is not None:
+            close = getattr(node, "close", None)
+            if close is not None:
+                close()
+            if getattr(node, "_failed", None) is not None:
+                rc = 1
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return rc
 
 
 class Diagnostics:

@@ -37,18 +37,15 @@ import time
 from collections import OrderedDict, deque
 
 import numpy as np
-import rclpy
-from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
 from rclpy.clock import Clock, ClockType
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from sensor_msgs.msg import JointState, PointCloud2
 from std_msgs.msg import String
 from visualization_msgs.msg import MarkerArray
 
-from grasp_msgs_py import contract, hand, nodekit, obs_layout, qos, services, stopping, time_rule
+from grasp_msgs_py import contract, hand, nodekit, obs_layout, qos, services, time_rule
 from grasp_msgs_py import convert as cv
-from grasp_msgs_py.nodekit import relative
+from grasp_msgs_py.nodekit import descriptor, relative
 from grasp_perception_node.filters import DEFAULT_CUTOFFS
 from grasp_perception_node.observation import Perception
 from grasp_perception_node.segmentation import COLOR_TOL, rgb8
@@ -79,15 +76,6 @@ def _episode_fields(info: dict) -> tuple[int, np.ndarray]:
     return int(info["reset_ns"]), rgb
 
 
-def _descriptor(
-    description: str, lo: float | None = None, hi: float | None = None, read_only: bool = True
-) -> ParameterDescriptor:
-    d = ParameterDescriptor(description=description, read_only=read_only)
-    if lo is not None:
-        d.floating_point_range = [FloatingPointRange(from_value=lo, to_value=hi, step=0.0)]
-    return d
-
-
 class PerceptionNode(Node):
     def __init__(self, **kwargs) -> None:
         super().__init__("perception_node", **kwargs)
@@ -95,13 +83,13 @@ class PerceptionNode(Node):
         p(
             "noise_sigma",
             0.0,
-            _descriptor("Eq. 7 noise sigma on the raw merged cloud (m); 0 = off", 0.0, 0.1),
+            descriptor("Eq. 7 noise sigma on the raw merged cloud (m); 0 = off", 0.0, 0.1),
         )
-        p("noise_seed", 0, _descriptor("seed of the noise stream"))
+        p("noise_seed", 0, descriptor("seed of the noise stream"))
         p(
             "filter_rate_hz",
             contract.CLOUD_RATE_HZ,
-            _descriptor(
+            descriptor(
                 "rate the q / tau low-pass filters are discretised for (= the cloud rate)",
                 0.1,
                 1000.0,
@@ -110,25 +98,25 @@ class PerceptionNode(Node):
         p(
             "q_cutoff_hz",
             DEFAULT_CUTOFFS["q"],
-            _descriptor("cut-off of the finger-angle filter", 0.01, 1000.0),
+            descriptor("cut-off of the finger-angle filter", 0.01, 1000.0),
         )
         p(
             "tau_cutoff_hz",
             DEFAULT_CUTOFFS["tau"],
-            _descriptor("cut-off of the torque filter", 0.01, 1000.0),
+            descriptor("cut-off of the torque filter", 0.01, 1000.0),
         )
-        p("color_tol", COLOR_TOL, _descriptor("segmentation: max per-channel colour difference"))
+        p("color_tol", COLOR_TOL, descriptor("segmentation: max per-channel colour difference"))
         p(
             "publish_debug",
             True,
-            _descriptor(
+            descriptor(
                 "publish the 32-point cloud and key-point markers (only while someone subscribes)"
             ),
         )
         p(
             "stamp_tolerance_s",
             time_rule.WATCHDOG_S,
-            _descriptor(
+            descriptor(
                 "time rule: clouds, joint states and episode starts stamped further than this "
                 "ahead of or behind the simulator's clock are dropped, and a cloud pair waits "
                 "at most this long of sim time for its joint state (sim s)",
@@ -136,11 +124,11 @@ class PerceptionNode(Node):
                 3600.0,
             ),
         )
-        p("stats_period_s", 2.0, _descriptor("period of ~/stats (wall s)", 0.1, 3600.0))
+        p("stats_period_s", 2.0, descriptor("period of ~/stats (wall s)", 0.1, 3600.0))
         p(
             "log_throttle_s",
             2.0,
-            _descriptor(
+            descriptor(
                 "the same kind of bad input is logged at most once per this (wall s)", 0.0, 3600.0
             ),
         )
@@ -195,8 +183,6 @@ class PerceptionNode(Node):
         self.pub_markers = self.create_publisher(
             MarkerArray, relative(contract.KEYPOINT_MARKERS), t[contract.KEYPOINT_MARKERS]
         )
-        self.pub_stats = self.create_publisher(String, services.STATS, qos.STATE_QOS)
-        self.diagnostics = nodekit.Diagnostics(self)
         self.pub_layout.publish(cv.layout_to_msg(obs_layout.describe(), obs_layout.entry_names()))
         # object info first: of messages ready together the executor takes the subscriptions in
         # creation order, so a reset's info (published just before its first frame) comes first
@@ -214,11 +200,9 @@ class PerceptionNode(Node):
             t[contract.JOINT_STATES],
         )
         self._jump = nodekit.on_clock_jump(self, self._on_clock_jump)
-        steady = Clock(clock_type=ClockType.STEADY_TIME)
-        self.create_timer(float(g("stats_period_s")), self._publish_stats, clock=steady)
+        self.stats = nodekit.Stats(self, self.drops, float(g("stats_period_s")), self._stats)
         # the time rule's expiries (pairs waiting for a joint state, state ahead of the clock)
-        self.create_timer(0.1, self._on_tick, clock=steady)
-        self._logged_drops = 0
+        self.create_timer(0.1, self._on_tick, clock=Clock(clock_type=ClockType.STEADY_TIME))
         nodekit.warn_undeclared(self)
         self._set_state("waiting for object info", f"on {services.OBJECT_INFO}")
 
@@ -522,7 +506,7 @@ class PerceptionNode(Node):
         self.proc_ms.append((time.perf_counter() - t0) * 1e3)
 
     # ------------------------------------------------------------------ diagnostics
-    def _publish_stats(self) -> None:
+    def _stats(self) -> tuple[dict, bool, dict]:
         ms = np.asarray(self.proc_ms) if self.proc_ms else np.zeros(1)
         doc = {
             "node": self.get_name(),
@@ -532,38 +516,17 @@ class PerceptionNode(Node):
             "process_ms_max": float(ms.max()),
             "dropped": dict(self.drops.counts),
         }
-        self.pub_stats.publish(String(data=services.to_json(doc)))
-        total = self.drops.total()
-        self.diagnostics.publish(
-            self._state, self._state != "running", {**self.counts, "dropped": doc["dropped"]}, total
-        )
-        if total > self._logged_drops:
-            self.get_logger().warning(f"dropped inputs so far: {dict(self.drops.counts)}")
-            self._logged_drops = total
+        return doc, self._state != "running", {**self.counts, "dropped": doc["dropped"]}
 
 
 def main(args: list[str] | None = None) -> int:
-    if nodekit.help_requested(
-        args, __doc__, "src/grasp_perception_node/config/perception_node.yaml"
-    ):
-        return 0
-    stopping.init(args)
-    node = None
-    rc = 0
-    try:
-        node = PerceptionNode()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except Exception as e:  # noqa: BLE001 - start-up errors: one clear line, exit 1
-        if not stopping.requested():  # else Ctrl-C surfacing from rclpy's C++ code: a stop
-            rclpy.logging.get_logger("perception_node").fatal(f"{type(e).__name__}: {e}")
-            rc = 1
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return rc
+    return nodekit.run(
+        PerceptionNode,
+        "perception_node",
+        args,
+        __doc__,
+        "src/grasp_perception_node/config/perception_node.yaml",
+    )
 
 
 if __name__ == "__main__":

@@ -40,17 +40,13 @@ from collections import deque
 from pathlib import Path
 
 import numpy as np
-import rclpy
-from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
-from rclpy.clock import Clock, ClockType
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
-from grasp_msgs_py import actions, contract, nodekit, obs_layout, qos, services, stopping, time_rule
+from grasp_msgs_py import actions, contract, nodekit, obs_layout, qos, services, time_rule
 from grasp_msgs_py import convert as cv
-from grasp_msgs_py.nodekit import relative
+from grasp_msgs_py.nodekit import descriptor, relative
 from grasp_policy_node.action_filter import DEFAULT_CUTOFF_HZ, ActionFilter, cutoff_for
 
 POLICIES = ("learned", "scripted")
@@ -62,15 +58,6 @@ def _episode_fields(info: dict) -> tuple[int, np.ndarray]:
     if start.shape != (actions.ACTION_SIZE,) or not np.isfinite(start).all():
         raise ValueError(f"filter_start {info.get('filter_start')!r}")
     return int(info["reset_ns"]), start
-
-
-def _descriptor(
-    description: str, lo: float | None = None, hi: float | None = None, read_only: bool = True
-) -> ParameterDescriptor:
-    d = ParameterDescriptor(description=description, read_only=read_only)
-    if lo is not None:
-        d.floating_point_range = [FloatingPointRange(from_value=lo, to_value=hi, step=0.0)]
-    return d
 
 
 class PolicyStartError(RuntimeError):
@@ -131,25 +118,25 @@ class PolicyNode(Node):
     def __init__(self, **kwargs) -> None:
         super().__init__("policy_node", **kwargs)
         p = self.declare_parameter
-        p("policy", "learned", _descriptor("learned (model_dir) or scripted (the baseline)"))
+        p("policy", "learned", descriptor("learned (model_dir) or scripted (the baseline)"))
         p(
             "model_dir",
             "models/ppo_grasp",
-            _descriptor(
+            descriptor(
                 "directory of policy.safetensors + policy.json (relative to the working directory)"
             ),
         )
         p(
             "fallback_scripted",
             False,
-            _descriptor(
+            descriptor(
                 "use the scripted baseline when the learned model is missing or fails to load"
             ),
         )
         p(
             "obs_timeout_s",
             time_rule.WATCHDOG_S,
-            _descriptor(
+            descriptor(
                 "hold still when no observation came for this long (ROS time s; default one "
                 "watchdog period, 5 control periods)",
                 0.001,
@@ -160,7 +147,7 @@ class PolicyNode(Node):
         p(
             "stamp_tolerance_s",
             time_rule.WATCHDOG_S,
-            _descriptor(
+            descriptor(
                 "time rule: observations stamped further than this ahead of or behind the "
                 "simulator's clock are dropped (sim s)",
                 0.001,
@@ -170,12 +157,12 @@ class PolicyNode(Node):
         p(
             "hold_rate_hz",
             contract.POLICY_RATE_HZ,
-            _descriptor("rate of the hold commands while observations are stale", 0.1, 1000.0),
+            descriptor("rate of the hold commands while observations are stale", 0.1, 1000.0),
         )
         p(
             "action_cutoff_hz",
             0.0,
-            _descriptor(
+            descriptor(
                 "low-pass cut-off of the actions (Hz); 0: the model card's, the filter the "
                 f"policy was trained with ({DEFAULT_CUTOFF_HZ:g} Hz for the scripted baseline)",
                 0.0,
@@ -185,7 +172,7 @@ class PolicyNode(Node):
         p(
             "action_rate_hz",
             contract.POLICY_RATE_HZ,
-            _descriptor(
+            descriptor(
                 "rate the action filter is discretised for (= the observation rate)", 0.1, 1000.0
             ),
         )
@@ -195,18 +182,18 @@ class PolicyNode(Node):
         p(
             "scripted_threshold",
             base.threshold,
-            _descriptor("scripted: hand-object distance that starts the closing (m)", 0.0, 1.0),
+            descriptor("scripted: hand-object distance that starts the closing (m)", 0.0, 1.0),
         )
         p(
             "scripted_torque",
             base.torque,
-            _descriptor("scripted: torque of each flexion motor while closing (N m)", 0.0, 10.0),
+            descriptor("scripted: torque of each flexion motor while closing (N m)", 0.0, 10.0),
         )
-        p("stats_period_s", 2.0, _descriptor("period of ~/stats (wall s)", 0.1, 3600.0))
+        p("stats_period_s", 2.0, descriptor("period of ~/stats (wall s)", 0.1, 3600.0))
         p(
             "log_throttle_s",
             2.0,
-            _descriptor(
+            descriptor(
                 "the same kind of bad input is logged at most once per this (wall s)", 0.0, 3600.0
             ),
         )
@@ -250,8 +237,6 @@ class PolicyNode(Node):
         self.pub_cmd = self.create_publisher(
             JointState, relative(contract.COMMAND), t[contract.COMMAND]
         )
-        self.pub_stats = self.create_publisher(String, services.STATS, qos.STATE_QOS)
-        self.diagnostics = nodekit.Diagnostics(self)
         # info and layout first: the executor takes ready subscriptions in creation order
         self.create_subscription(
             String, relative(services.OBJECT_INFO), self._on_object_info, qos.LATCHED_SUB_QOS
@@ -270,9 +255,7 @@ class PolicyNode(Node):
         # a clock step of over 10 hold periods (and at least 1 s) is a jump, not a stall
         self.jump_ns = int(max(10.0 / float(g("hold_rate_hz")), 1.0) * 1e9)
         self.create_timer(1.0 / float(g("hold_rate_hz")), self._check_stale)  # ROS clock
-        steady = Clock(clock_type=ClockType.STEADY_TIME)
-        self.create_timer(float(g("stats_period_s")), self._publish_stats, clock=steady)
-        self._logged_drops = 0
+        self.stats = nodekit.Stats(self, self.drops, float(g("stats_period_s")), self._stats)
         nodekit.warn_undeclared(self)
         self.get_logger().info(f"running the {self.description}")
         self._set_state("waiting for observations", f"on {contract.OBSERVATION}")
@@ -435,7 +418,7 @@ class PolicyNode(Node):
         )
 
     # ------------------------------------------------------------------ diagnostics
-    def _publish_stats(self) -> None:
+    def _stats(self) -> tuple[dict, bool, dict]:
         ms = np.asarray(self.infer_ms) if self.infer_ms else np.zeros(1)
         doc = {
             "node": self.get_name(),
@@ -446,39 +429,18 @@ class PolicyNode(Node):
             "infer_ms_max": float(ms.max()),
             "dropped": dict(self.drops.counts),
         }
-        self.pub_stats.publish(String(data=services.to_json(doc)))
-        total = self.drops.total()
-        self.diagnostics.publish(
-            self._state, self._state != "running", {**self.counts, "dropped": doc["dropped"]}, total
-        )
-        if total > self._logged_drops:
-            self.get_logger().warning(f"dropped inputs so far: {dict(self.drops.counts)}")
-            self._logged_drops = total
+        return doc, self._state != "running", {**self.counts, "dropped": doc["dropped"]}
 
 
 def main(args: list[str] | None = None) -> int:
-    if nodekit.help_requested(args, __doc__, "src/grasp_policy_node/config/policy_node.yaml"):
-        return 0
-    stopping.init(args)
-    node = None
-    rc = 0
-    try:
-        node = PolicyNode()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except PolicyStartError as e:
-        rclpy.logging.get_logger("policy_node").fatal(str(e))
-        rc = 1
-    except Exception as e:  # noqa: BLE001 - other start-up errors: one clear line, exit 1
-        if not stopping.requested():  # else Ctrl-C surfacing from rclpy's C++ code: a stop
-            rclpy.logging.get_logger("policy_node").fatal(f"{type(e).__name__}: {e}")
-            rc = 1
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return rc
+    return nodekit.run(
+        PolicyNode,
+        "policy_node",
+        args,
+        __doc__,
+        "src/grasp_policy_node/config/policy_node.yaml",
+        clean_errors=(PolicyStartError,),
+    )
 
 
 if __name__ == "__main__":

@@ -62,24 +62,19 @@ from dataclasses import dataclass
 
 import numpy as np
 import rclpy
-from rcl_interfaces.msg import (
-    FloatingPointRange,
-    ParameterDescriptor,
-    SetParametersResult,
-)
+from rcl_interfaces.msg import SetParametersResult
 from rcl_interfaces.srv import SetParameters
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
-from rclpy.clock import Clock, ClockType
-from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+from rclpy.executors import MultiThreadedExecutor
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import CameraInfo, JointState, PointCloud2
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
-from grasp_msgs_py import actions, contract, hand, nodekit, qos, services, stopping, time_rule
+from grasp_msgs_py import actions, contract, hand, nodekit, qos, services, time_rule
 from grasp_msgs_py import convert as cv
-from grasp_msgs_py.nodekit import relative
+from grasp_msgs_py.nodekit import descriptor, relative
 from grasp_sim_node import episode, lift, placement
 from grasp_sim_node.sim import GraspSim
 
@@ -105,15 +100,6 @@ def _malloc_trim() -> None:
         pass
 
 
-def _descriptor(
-    description: str, read_only: bool = True, lo: float | None = None, hi: float | None = None
-) -> ParameterDescriptor:
-    d = ParameterDescriptor(description=description, read_only=read_only)
-    if lo is not None:
-        d.floating_point_range = [FloatingPointRange(from_value=lo, to_value=hi, step=0.0)]
-    return d
-
-
 class SimNode(Node):
     """Owns a GraspSim with one environment; see the module docstring for the interface."""
 
@@ -123,21 +109,21 @@ class SimNode(Node):
         p(
             "object",
             "cube",
-            _descriptor(
+            descriptor(
                 "object of the first episode: a name known to grasp_sim_node.objects or a mesh path"
             ),
         )
         p(
             "seed",
             0,
-            _descriptor(
+            descriptor(
                 "base seed: episode k without its own seed samples from default_rng([seed, k])"
             ),
         )
         p(
             "real_time_factor",
             1.0,
-            _descriptor(
+            descriptor(
                 "sim seconds per wall second (0: as fast as possible); a cap in lockstep",
                 read_only=False,
                 lo=0.0,
@@ -147,21 +133,21 @@ class SimNode(Node):
         p(
             "lockstep",
             False,
-            _descriptor(
+            descriptor(
                 "advance one control period per /grasp/step call (or per answering command)"
             ),
         )
         p(
             "lockstep_on_command",
             False,
-            _descriptor(
+            descriptor(
                 "with lockstep: a command answering the latest cloud also advances one period"
             ),
         )
         p(
             "lockstep_wait_s",
             0.1,
-            _descriptor(
+            descriptor(
                 "lockstep: re-publish the latest frame when no command answers it within this "
                 "(wall s)",
                 read_only=False,
@@ -172,7 +158,7 @@ class SimNode(Node):
         p(
             "cloud_rate_hz",
             contract.CLOUD_RATE_HZ,
-            _descriptor(
+            descriptor(
                 "camera cloud rate (sim Hz); clouds come at control-period ends, so at most "
                 f"{contract.POLICY_RATE_HZ:g}",
                 lo=0.1,
@@ -182,7 +168,7 @@ class SimNode(Node):
         p(
             "joint_state_rate_hz",
             contract.JOINT_STATE_RATE_HZ,
-            _descriptor(
+            descriptor(
                 "rate of /joint_states, poses and /clock (sim Hz), rounded to a divisor of the "
                 "control period",
                 lo=1.0,
@@ -192,7 +178,7 @@ class SimNode(Node):
         p(
             "command_timeout_s",
             time_rule.WATCHDOG_S,
-            _descriptor(
+            descriptor(
                 "watchdog, both modes: the wrist stops and the fingers hold where their motors "
                 "are when the command for the coming control period answers a cloud older than "
                 "this, or none came (sim s; default 5 control periods; at least one cloud "
@@ -205,7 +191,7 @@ class SimNode(Node):
         p(
             "sim_cache_size",
             4,
-            _descriptor(
+            descriptor(
                 "simulators (one per object) kept for reuse; the least recently used beyond "
                 "this are freed (about 3 MB each)",
                 lo=None,
@@ -214,17 +200,17 @@ class SimNode(Node):
         p(
             "full_frame_clouds",
             False,
-            _descriptor(
+            descriptor(
                 "cast every pixel (organised clouds) instead of only the object's image region "
                 "(its points and the hand where it hides them); the object's points are "
                 "identical either way"
             ),
         )
-        p("stats_period_s", 2.0, _descriptor("period of ~/stats (wall s)", lo=0.1, hi=3600.0))
+        p("stats_period_s", 2.0, descriptor("period of ~/stats (wall s)", lo=0.1, hi=3600.0))
         p(
             "log_throttle_s",
             2.0,
-            _descriptor(
+            descriptor(
                 "the same kind of bad input is logged at most once per this (wall s)",
                 read_only=False,
                 lo=0.0,
@@ -305,8 +291,6 @@ class SimNode(Node):
         self.pub_contact = self.create_publisher(
             String, relative(services.CONTACT_STATE), qos.STATE_QOS
         )
-        self.pub_stats = self.create_publisher(String, services.STATS, qos.STATE_QOS)
-        self.diagnostics = nodekit.Diagnostics(self)
         self.create_subscription(
             JointState, relative(contract.COMMAND), self._on_command, t[contract.COMMAND]
         )
@@ -330,9 +314,7 @@ class SimNode(Node):
             self._srv_step,
             callback_group=MutuallyExclusiveCallbackGroup(),
         )
-        steady = Clock(clock_type=ClockType.STEADY_TIME)
-        self.create_timer(float(g("stats_period_s")), self._publish_stats, clock=steady)
-        self._logged_drops = 0
+        self.stats = nodekit.Stats(self, self.drops, float(g("stats_period_s")), self._stats)
         nodekit.warn_undeclared(self)
 
         # the first episode, from the parameters (raises on a bad object: main exits 1)
@@ -343,6 +325,7 @@ class SimNode(Node):
         self._build_timing(float(g("cloud_rate_hz")), float(g("joint_state_rate_hz")))
         self._thread = threading.Thread(target=self._run, name="sim_loop", daemon=True)
         self._thread.start()
+        self.context.on_shutdown(self.close)
         mode = (
             ("lockstep on commands" if self.on_command else "lockstep on /grasp/step")
             if self.lockstep
@@ -656,7 +639,7 @@ class SimNode(Node):
         """The running episode's object (the default of a reset without one)."""
         return self.ep.info["object"]["name"] if self.ep is not None else "cube"
 
-    def _publish_stats(self) -> None:
+    def _stats(self) -> tuple[dict, bool, dict]:
         now = time.monotonic()
         t0, s0 = self._rtf_window
         rtf = (self.t_ns - s0) / NS / max(now - t0, 1e-9)
@@ -671,18 +654,8 @@ class SimNode(Node):
             "dropped": dict(self.drops.counts),
             "refused": dict(self.refused),
         }
-        self.pub_stats.publish(String(data=services.to_json(doc)))
-        total = self.drops.total()
         degraded = self._state.startswith(("waiting", "stale"))
-        self.diagnostics.publish(
-            self._state,
-            degraded,
-            {k: v for k, v in doc.items() if k not in ("node", "state")},
-            total,
-        )
-        if total > self._logged_drops:
-            self.get_logger().warning(f"dropped inputs so far: {dict(self.drops.counts)}")
-            self._logged_drops = total
+        return doc, degraded, {k: v for k, v in doc.items() if k not in ("node", "state")}
 
     # ------------------------------------------------------------------ command input
     def _on_command(self, msg: JointState) -> None:
@@ -926,31 +899,16 @@ class SimNode(Node):
 
 
 def main(args: list[str] | None = None) -> int:
-    if nodekit.help_requested(args, __doc__, "src/grasp_sim_node/config/sim_node.yaml"):
-        return 0
-    stopping.init(args)
-    node = None
-    rc = 0
-    try:
-        node = SimNode()
-        node.context.on_shutdown(node.close)
-        # two threads: a reset preparing a new object (its own callback group) does not hold
-        # up commands and the other services
-        rclpy.spin(node, executor=MultiThreadedExecutor(num_threads=2))
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except Exception as e:  # noqa: BLE001 - start-up errors: one clear line, exit 1
-        if not stopping.requested():  # else Ctrl-C surfacing from rclpy's C++ code: a stop
-            rclpy.logging.get_logger("sim_node").fatal(f"{type(e).__name__}: {e}")
-            rc = 1
-    finally:
-        if node is not None:
-            node.close()
-            if getattr(node, "_failed", None) is not None:
-                rc = 1
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return rc
+    # two threads: a reset preparing a new object (its own callback group) does not hold up
+    # commands and the other services
+    return nodekit.run(
+        SimNode,
+        "sim_node",
+        args,
+        __doc__,
+        "src/grasp_sim_node/config/sim_node.yaml",
+        executor=lambda: MultiThreadedExecutor(num_threads=2),
+    )
 
 
 if __name__ == "__main__":
