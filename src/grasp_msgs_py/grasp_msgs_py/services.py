@@ -77,6 +77,8 @@ MAX_WITHIN = 0.5  # m: the largest trigger distance of an armed push
 REACTIVE_DISTANCE = 0.02  # m
 REACTIVE_SPEED = 1.25  # m/s
 LIFT_TEST_S = 10.0  # s of sim time a lift (or shake) test takes, from the start of the rise
+SHAKE_FORCE = 12.0  # N on the object's centre of mass in the shake test, redrawn ...
+SHAKE_PERIOD = 0.3  # s: ... every this long, in a uniform direction on the sphere
 LIFT_TESTS = ("lift", "shake")
 MESH_SUFFIXES = (".stl", ".obj")  # the mesh files grasp_sim_node.objects reads (one definition)
 
@@ -406,7 +408,13 @@ def parse_disturb(args: Mapping[str, Any]) -> DisturbRequest:
 
 # --- /grasp/lift_test ------------------------------------------------------------------------
 LIFT_ARGS: tuple[Arg, ...] = (
-    Arg("test", "str", "lift, or lift then shake (12 N every 0.3 s)", "lift", LIFT_TESTS),
+    Arg(
+        "test",
+        "str",
+        f"lift, or lift then shake ({SHAKE_FORCE:g} N every {SHAKE_PERIOD:g} s)",
+        "lift",
+        LIFT_TESTS,
+    ),
     Arg("seed", "int", "seed of the shake directions", 0, None, 0, 2**63 - 1),
 )
 

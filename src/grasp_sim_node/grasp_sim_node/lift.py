@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from grasp_msgs_py.services import LIFT_TEST_S
+from grasp_msgs_py.services import LIFT_TEST_S, SHAKE_FORCE, SHAKE_PERIOD
 from grasp_sim_node.sim import GraspSim
 
 LIFT_HEIGHT = 0.15  # m, the wrist's rise (the training lift phase's too)
@@ -22,8 +22,6 @@ LIFT_SPEED = 0.1  # m/s, its rate
 DURATION = LIFT_TEST_S  # s from the start of the lift
 MIN_CLEARANCE = 0.05  # m, object's lowest point above the ground at the end
 MIN_LINKS = 2
-SHAKE_FORCE = 12.0  # N
-SHAKE_PERIOD = 0.3  # s
 CHECK_SUBSTEPS = 10  # contacts are checked every 20 ms (a divisor of the shake period)
 
 
