@@ -110,10 +110,17 @@ class Watch:
         with self.lock:
             self.quiet[-1][1] = time.monotonic() + 0.5
 
-    def stalls(self) -> dict:
+    def stalls(self, t0: float | None = None, keep: int = 50) -> dict:
+        """The gaps between contact states outside the quiet windows; each one over the
+        watchdog period (the first `keep`) with what tells its cause apart: how far sim time
+        moved across it (0: the simulator re-published an unanswered frame) and how long the
+        command answering the frame before it took to come (None: it never came, a lost
+        frame or a lost command)."""
         with self.lock:
             walls = np.array([w for w, _ in self.contacts])
+            stamps = np.array([s for _, s in self.contacts])
             quiet = [tuple(q) for q in self.quiet]
+            commands = dict(self.commands)
         if len(walls) < 2:
             return {"max_gap_s": None, "gaps_over_watchdog": 0}
         a, b = walls[:-1], walls[1:]
@@ -121,10 +128,22 @@ class Watch:
         for q0, q1 in quiet:
             ok &= (b < q0) | (a > q1)
         gaps = (b - a)[ok]
+        over = []
+        for i in np.flatnonzero(ok & (b - a > STALL_S))[:keep]:
+            answered = commands.get(int(stamps[i]))
+            over.append(
+                {
+                    "at_s": float(a[i] - (t0 if t0 is not None else walls[0])),
+                    "gap_s": float(b[i] - a[i]),
+                    "sim_advance_s": float((stamps[i + 1] - stamps[i]) / 1e9),
+                    "command_after_s": None if answered is None else float(answered - a[i]),
+                }
+            )
         return {
             "max_gap_s": float(gaps.max()) if len(gaps) else None,
             "gaps_over_watchdog": int((gaps > STALL_S).sum()),
             "periods_seen": len(walls),
+            "over_watchdog": over,
         }
 
     def steady_after(self, index: int, guard: float) -> tuple[int, int]:
@@ -300,7 +319,7 @@ def main(argv: list[str] | None = None) -> int:
     finally:
         stop.set()
         summary["wall_s"] = time.monotonic() - t_start
-        summary["stalls"] = watch.stalls() if "watch" in locals() else None
+        summary["stalls"] = watch.stalls(t_start) if "watch" in locals() else None
         summary["recoveries"] = recoveries
         summary["max_recovery_periods"] = max((r["periods"] for r in recoveries), default=None)
         summary["stats"] = dict(client.stats)
