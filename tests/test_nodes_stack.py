@@ -185,6 +185,44 @@ def test_inject_disturbance_example(stack) -> None:
     assert np.linalg.norm(fired["disturbance"]["vector"]) == pytest.approx(0.3), fired
 
 
+@pytest.mark.slow
+@pytest.mark.parametrize("task", ["static", "reactive"])
+def test_a_trial_through_the_stack_is_the_offline_trial(stack, task) -> None:
+    """grasp_learning.stack_trials: trial 0 of a task through the nodes (its start, push, seed
+    and 8 s interaction) gives the offline trial runner's result (the scripted baseline: the
+    same figures; the learned policy: the same approach); a lockstep simulator stops at the
+    reset's interaction_s until the lift test (or a reset)."""
+    from grasp_learning import stack_trials, trial
+    from grasp_learning.config import default_config
+    from grasp_learning.evaluate import load_env_config, make_policy
+    from grasp_policy_node.policy import read_card
+    from grasp_sim_node import objects
+
+    client, children, alive, policy = stack
+    # the interaction's end: the lockstep simulator stops there (on the control-period grid)
+    info = client.reset(object="cube", x=0.32, y=0.03, yaw=0.5, interaction_s=0.21)
+    c = client.wait_for(lambda c: c["episode"] == info["episode"] and c["t"] >= 0.2, 60, alive)
+    assert c is not None and c["t"] == pytest.approx(0.2), c
+    time.sleep(0.5)
+    assert client.contact["t"] == pytest.approx(0.2), client.contact
+    resp = client.call(contract.SRV_STEP)
+    assert not resp.success and "interaction ended" in resp.message, resp.message
+
+    cube = objects.load_object("cube")
+    cfg = load_env_config(None, read_card(MODEL)) if policy == "learned" else default_config()
+    offline = trial.run_trials(
+        make_policy(policy, str(MODEL), cfg)(1), cube, task, [0], config=cfg
+    )[0].as_dict()
+    got = stack_trials.run_stack_trial(client, "cube", cube, task, 0, cfg, alive=alive)
+    if policy == "scripted":  # the same trajectory, up to the clouds' float32 transport
+        for k in stack_trials.RESULT_FIELDS:
+            assert got[k] == pytest.approx(offline[k], abs=1e-6), (k, got[k], offline[k])
+    else:  # a policy's response to observations 1e-5 apart can part ways in contact
+        assert got["first_contact_at"] == pytest.approx(offline["first_contact_at"], abs=0.2)
+    assert got["interaction_s"] == pytest.approx(EPISODE_S)
+    assert (got["failure_at"] is not None) == (task == "reactive")
+
+
 def test_launch_file_matches_the_launcher() -> None:
     """launch/grasp_stack.launch.py (full ROS installs) starts what grasp_launch starts, with
     the parameter file grasp_launch uses (both installed with grasp_bringup)."""

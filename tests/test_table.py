@@ -70,7 +70,7 @@ def quick(tmp_path_factory):
     interrupted (its last two jobs' records removed) and resumed."""
     out = tmp_path_factory.mktemp("table")
     argv = ["--quick", "--objects", OBJECT, "--rows", ROWS, "--out", str(out)]
-    argv += ["--workers", "1", "--probe-repeats", "2"]
+    argv += ["--workers", "1", "--probe-repeats", "2", "--stack-trials", "0"]
     assert table.main(argv) == 0
     lines = (out / table.TRIALS_FILE).read_text().splitlines()
     assert len(lines) == 8
@@ -228,3 +228,35 @@ def test_figures_from_a_stored_trial(quick, tmp_path):
         assert (tmp_path / report.FIGURES_DIR / fname).stat().st_size > 10_000
         assert f"]({report.FIGURES_DIR}/{fname})" in md
     assert "not rendered" in md  # the others
+
+
+@pytest.mark.slow
+def test_stack_rows_run_the_offline_trials_through_the_nodes(tmp_path, monkeypatch):
+    """--stack-trials: the Static and Reactive rows' first trial again through the three nodes
+    (same object, index and seed), stored as their own rows and reported beside them."""
+    from ros_domain import set_ros_domain
+
+    set_ros_domain(monkeypatch, 95)
+    out = tmp_path / "table"
+    argv = ["--quick", "--objects", OBJECT, "--rows", "static,reactive", "--out", str(out)]
+    argv += ["--workers", "1", "--probe-repeats", "2", "--noise", "off", "--tests", "lift"]
+    assert table.main(argv) == 0
+    recs = _records(out)
+    stack = {r["row"]: r for r in recs if r["row"] in table.STACK_ROW_BY_NAME}
+    assert set(stack) == {"stack_static", "stack_reactive"}
+    for name, r in stack.items():
+        twin = next(o for o in recs if o["row"] == table.STACK_OF[name])
+        assert (r["obj"], r["index"], r["seed"], r["task"]) == (
+            twin["obj"],
+            twin["index"],
+            twin["seed"],
+            twin["task"],
+        )
+        assert r["interaction_s"] == pytest.approx(8.0) and isinstance(r["success"], bool)
+    assert stack["stack_reactive"]["disturbances"] in (0, 1)
+    assert table.main(argv) == 0  # stored: nothing runs again
+    assert len(_records(out)) == len(recs)
+    doc = tmp_path / "results.md"
+    assert report.main(["--results", str(out), "--out", str(doc)]) == 0
+    text = doc.read_text()
+    assert "## Through the node stack" in text and "Reactive (push), node stack" in text

@@ -32,6 +32,7 @@ SIBLINGS = {
         "grasp_sim_node",
         "grasp_perception_node",
         "grasp_policy_node",
+        "grasp_bringup",  # grasp_table's stack rows
     ],
     "grasp_bringup": [  # the contract, and the three nodes it starts
         "grasp_msgs_py",

@@ -14,6 +14,8 @@
   <exec_depend>grasp_sim_node</exec_depend>
   <exec_depend>grasp_perception_node</exec_depend>
   <exec_depend>grasp_policy_node</exec_depend>
+  <!-- grasp_table's stack rows: the three nodes started and driven as grasp_launch does -->
+  <exec_depend>grasp_bringup</exec_depend>
 
   <!-- Python libraries with rosdep keys -->
   <exec_depend>python3-numpy</exec_depend>

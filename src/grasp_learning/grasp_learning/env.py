@@ -111,10 +111,12 @@ class GraspVecEnv:
         return [out]
 
     def force_start(self, env: int, **start) -> None:
-        """Fix the next reset of `env`: obj, kind, motion, placement, noise_seed (see `_draw`)."""
+        """Fix the next reset of `env`: obj, kind, motion, placement (see `draw_start`)."""
         self._forced[env] = start
 
-    def _draw(self, env: int) -> tuple[EpisodeStart, episode.Start]:
+    def draw_start(self, env: int) -> tuple[EpisodeStart, episode.Start]:
+        """The next episode's start of `env` (a forced one if set), drawn from its stream as
+        its reset does: the object, the kind of start, the motion, then the start itself."""
         rng = self.rngs[env]
         forced = self._forced.pop(env, {})
         cfg = self.cfg
@@ -142,7 +144,7 @@ class GraspVecEnv:
         """Start new episodes in env_ids; returns their first observations (k, SIZE)."""
         ids = np.asarray(env_ids, np.int64)
         for e in ids:
-            self.starts[e], start = self._draw(int(e))
+            self.starts[e], start = self.draw_start(int(e))
             self.filter.reset([e])
             # a key start's policy takes over from the pose the hand holds, not an open hand
             self.filter.lowpass.state[e] = episode.apply_start(

@@ -290,6 +290,50 @@ def goal_checks(cs: dict[tuple[str, bool], Cell]) -> list[tuple[str, str, str, s
     return out
 
 
+def stack_lines(records: list[dict]) -> list[str]:
+    """The stack rows beside the same trials offline (same objects, indices and seeds)."""
+    stack = [r for r in records if r["row"] in table.STACK_ROW_BY_NAME]
+    if not stack:
+        return []
+    L = [
+        "## Through the node stack",
+        "",
+        "The first trials of two rows again, through sim_node, perception_node and policy_node "
+        "in lockstep (`grasp_learning.stack_trials`: the same starts, pushes and seeds, an 8 s "
+        "interaction, then /grasp/lift_test), noise-free, beside the same trials offline. The "
+        "clouds travel as float32, so a learned policy in contact can part ways from its offline "
+        "twin; the rates, not single trials, are what should agree.",
+        "",
+    ]
+    offline = {(r["row"], r["obj"], r["index"]): r for r in records if not r["noise"]}
+    offline = {k: v for k, v in offline.items() if v["test"] == "lift"}
+    body = []
+    for row in table.STACK_ROWS:
+        got = [r for r in stack if r["row"] == row.name]
+        if not got:
+            continue
+        twin = [offline.get((table.STACK_OF[row.name], r["obj"], r["index"])) for r in got]
+        pairs = [(g, t) for g, t in zip(got, twin, strict=True) if t is not None]
+        same = sum(g["success"] == t["success"] for g, t in pairs)
+        st, off = cells(got).get((row.name, False)), cells([t for _, t in pairs])
+        off = off.get((table.STACK_OF[row.name], False))
+        body.append(
+            [
+                row.label,
+                str(len(got)),
+                rate_ci(st, "lift"),
+                rate_ci(off, "lift") if off else "-",
+                recovery_text(st) if row.recovery else "-",
+                recovery_text(off) if row.recovery and off else "-",
+                f"{same} of {len(pairs)}",
+            ]
+        )
+    head = ["row", "trials", "lift % (stack)", "lift % (offline)", "recovery (stack)"]
+    L += _md_table(head + ["recovery (offline)", "same outcome"], body)
+    L.append("")
+    return L
+
+
 def per_object_lines(records: list[dict], rows: list[str], noise: bool) -> list[str]:
     objs = list(dict.fromkeys(r["obj"] for r in records))
     head = ["object"] + [f"{table.ROW_BY_NAME[r].label} lift / shake" for r in rows]
@@ -469,6 +513,7 @@ def render_markdown(
         train = "" if key is None else f" This policy's training env: {key} = {env.get(key)}."
         L.append(f"- **{row.label}** (trial task `{row.task}`): {row.setting}.{train}")
     L.append("")
+    L += stack_lines(records)
     L.append("## Goals (noise-free unless stated)")
     L.append("")
     checks = goal_checks(cs)

@@ -131,6 +131,26 @@ ROWS: tuple[Row, ...] = (
     ),
 )
 ROW_BY_NAME = {r.name: r for r in ROWS}
+# The stack rows: the first trials of the Static and Reactive rows again, through sim_node,
+# perception_node and policy_node in lockstep (grasp_learning.stack_trials), noise-free, lift.
+STACK_ROWS: tuple[Row, ...] = (
+    Row(
+        "stack_static",
+        "Static, node stack",
+        "static",
+        "learned",
+        "the Static row's first trials (same starts and seeds) through the three nodes",
+    ),
+    Row(
+        "stack_reactive",
+        "Reactive (push), node stack",
+        "reactive",
+        "learned",
+        "the Reactive row's first trials (same starts, pushes and seeds) through the three nodes",
+    ),
+)
+STACK_ROW_BY_NAME = {r.name: r for r in STACK_ROWS}
+STACK_OF = {"stack_static": "static", "stack_reactive": "reactive"}  # the offline row beside it
 
 
 @dataclass(frozen=True)
@@ -362,6 +382,72 @@ def run_jobs(jobs: list[Job], ctx: Context, workers: int, on_done) -> None:
     pool.shutdown()
 
 
+def stack_trials_to_run(
+    records: list[dict], specs, indices: list[int], rows: list[str]
+) -> list[tuple[str, str, int]]:
+    """(stack row, object, index) of the stack trials not stored yet, for the offline rows
+    asked for."""
+    have = {(r["row"], r["obj"], r["index"]) for r in records if r["row"] in STACK_ROW_BY_NAME}
+    return [
+        (sr, s.name, i)
+        for sr, row in STACK_OF.items()
+        if row in rows
+        for s in specs
+        for i in indices
+        if (sr, s.name, i) not in have
+    ]
+
+
+def run_stack_rows(todo, ctx: Context, cfg, domain: int, on_done) -> None:
+    """Start the three nodes (the learned policy of ctx.model, lockstep, uncapped) on `domain`
+    (localhost only), run the stack trials through them, stop them."""
+    from grasp_bringup.processes import PARAMS_IN_TREE, start_node, stop_children
+    from grasp_bringup.stack_client import StackClient
+    from grasp_learning import stack_trials
+    from grasp_msgs_py import contract
+
+    overrides = {
+        "sim_node": ["real_time_factor:=0.0"],
+        "perception_node": ["noise_sigma:=0.0"],
+        "policy_node": ["policy:=learned", f"model_dir:={os.path.abspath(ctx.model)}"],
+    }
+    contract.apply_ros_env(domain)
+    params = REPO / PARAMS_IN_TREE
+    children = [start_node(exe, domain, params, ov) for exe, ov in overrides.items()]
+
+    def alive() -> None:
+        for c in children:
+            if c.returncode is not None:
+                raise RuntimeError(
+                    f"{c.label} exited with {c.returncode}:\n" + "\n".join(list(c.tail)[-8:])
+                )
+
+    client = StackClient(domain_id=domain, name="grasp_table")
+    try:
+        client.wait_ready(120.0, alive)
+        for row, obj, index in todo:
+            spec = ctx.objects[obj]
+            rec = stack_trials.run_stack_trial(
+                client,
+                spec.source if _is_path(spec.source) else obj,
+                spec,
+                STACK_ROW_BY_NAME[row].task,
+                index,
+                cfg,
+                alive=alive,
+            )
+            on_done({"row": row, **rec, "ground_travel": None})
+    finally:
+        client.close()
+        stop_children(children, 5.0, lambda line: print(f"grasp_table: {line}", file=sys.stderr))
+
+
+def _is_path(source: str | None) -> bool:
+    from grasp_msgs_py.services import looks_like_path
+
+    return bool(source) and looks_like_path(source) and os.path.isfile(source)
+
+
 def _only(ctx: Context, obj: str) -> Context:
     return dataclasses.replace(ctx, objects={obj: ctx.objects[obj]})
 
@@ -375,6 +461,7 @@ def _identity(args: argparse.Namespace, specs, indices: list[int], rows: list[st
         "rows": rows,
         "noise": [bool(n) for n in args.noises],
         "tests": list(args.tests),
+        "stack_trials": args.stack_trials,
     }
 
 
@@ -414,6 +501,19 @@ def parser() -> argparse.ArgumentParser:
         "--probe-repeats", type=int, help="machine probe blocks (default 15, --quick 3)"
     )
     ap.add_argument("--config", help="env config JSON (default: the model card's training env)")
+    ap.add_argument(
+        "--stack-trials",
+        type=int,
+        default=2,
+        help="trials per object of the stack rows (the Static and Reactive rows' first ones "
+        "through the three nodes; 0: none; default 2, --quick 1)",
+    )
+    ap.add_argument(
+        "--domain-id",
+        type=int,
+        default=None,
+        help="ROS domain of the stack rows' nodes (default: $ROS_DOMAIN_ID, else 0)",
+    )
     return ap
 
 
@@ -429,6 +529,10 @@ def main(argv: list[str] | None = None) -> int:
     if not 1 <= n_trials <= len(trial.TABLE):
         ap.error(f"--trials must be in 1..{len(trial.TABLE)} (the table's range {trial.TABLE})")
     indices = list(trial.TABLE)[:n_trials]
+    if args.quick and args.stack_trials == ap.get_default("stack_trials"):
+        args.stack_trials = 1
+    if not 0 <= args.stack_trials <= n_trials:
+        ap.error(f"--stack-trials must be in 0..{n_trials} (the offline trials they repeat)")
     args.noises = {"off": [False], "on": [True], "both": list(NOISES)}[args.noise]
     args.tests = list(TESTS) if args.tests == "both" else [args.tests]
     if args.workers < 1:
@@ -478,12 +582,14 @@ def main(argv: list[str] | None = None) -> int:
     done = done_jobs(records, len(indices))
     all_jobs = jobs_for(rows, args.noises, args.tests, [s.name for s in specs])
     todo = [j for j in all_jobs if j.key not in done]
+    stack_todo = stack_trials_to_run(records, specs, indices[: args.stack_trials], rows)
     print(
         f"grasp_table: {len(all_jobs)} jobs x {len(indices)} trials; {len(all_jobs) - len(todo)} "
-        f"stored in {out}, {len(todo)} to run on {args.workers} process(es)",
+        f"stored in {out}, {len(todo)} to run on {args.workers} process(es); "
+        f"{len(stack_todo)} stack trials to run",
         file=sys.stderr,
     )
-    if not todo:
+    if not todo and not stack_todo:
         return 0
     session = {
         "started": time.strftime("%Y-%m-%d %H:%M:%S %Z"),
@@ -520,6 +626,23 @@ def main(argv: list[str] | None = None) -> int:
     signal.signal(signal.SIGTERM, stop)
     try:
         run_jobs(todo, ctx, args.workers, on_done)
+        if stack_todo:
+
+            def on_stack(rec: dict) -> None:
+                append_records(out, [rec])
+                session["trials"] += 1
+                session["wall_s"] = round(time.time() - t0, 1)
+                write_json(run_path, meta)
+                print(
+                    f"grasp_table: {rec['row']} {rec['obj']} trial {rec['index']}: "
+                    f"{'lifted' if rec['success'] else rec['reason']} ({rec['wall_s']:.1f} s)",
+                    file=sys.stderr,
+                )
+
+            domain = args.domain_id
+            if domain is None:
+                domain = int(os.environ.get("ROS_DOMAIN_ID", "0") or 0)
+            run_stack_rows(stack_todo, ctx, cfg, domain, on_stack)
     except (KeyboardInterrupt, BrokenProcessPool):  # Ctrl-C reaches the workers too
         bar.close()
         print(f"grasp_table: stopped; rerun the same command to resume ({out})", file=sys.stderr)

@@ -50,7 +50,7 @@ from grasp_msgs_py.services import (
     REACTIVE_SPEED,
     STATIC,
 )
-from grasp_sim_node import lift
+from grasp_sim_node import episode, lift
 from grasp_sim_node.episode import PROX, GraspTracker, secure_now
 from grasp_sim_node.object_spec import ObjectSpec
 from grasp_sim_node.reactive import hand_object_distance
@@ -126,9 +126,27 @@ def reactive_push(env: GraspVecEnv, armed: np.ndarray, rngs) -> np.ndarray:
     cand = np.flatnonzero(armed)
     pushed = cand[hand_object_distance(env.sim, cand) < REACTIVE_DISTANCE]
     for e in pushed:
-        ang = rngs[e].uniform(0, 2 * np.pi)
-        env.sim.push([e], np.array([[np.cos(ang), np.sin(ang), 0.0]]) * REACTIVE_SPEED)
+        env.sim.push([e], push_vector(rngs[e])[None])
     return pushed
+
+
+def push_vector(rng: np.random.Generator) -> np.ndarray:
+    """The reactive push's velocity change (3,), world frame: REACTIVE_SPEED in a horizontal
+    direction drawn from `rng` (a trial's push stream, default_rng([seed, 1]))."""
+    ang = rng.uniform(0, 2 * np.pi)
+    return np.array([np.cos(ang), np.sin(ang), 0.0]) * REACTIVE_SPEED
+
+
+def trial_start(
+    spec: ObjectSpec, task: str, index: int, config: EnvConfig | None = None
+) -> tuple[episode.Start, np.ndarray | None]:
+    """Trial `index` of `task` on `spec` as `run_trials` draws it: its start and, for the
+    reactive task, its push (world frame), to run the same trial elsewhere (the node stack)."""
+    env = GraspVecEnv(1, config or default_config(), objects=[spec])
+    seed = prepare_trials(env, spec.name, task, [index])[0]
+    _, start = env.draw_start(0)
+    push = push_vector(np.random.default_rng([seed, 1])) if task == REACTIVE else None
+    return start, push
 
 
 def prepare_trials(env: GraspVecEnv, obj_name: str, task: str, indices: list[int]) -> list[int]:

@@ -231,6 +231,17 @@ RESET_ARGS: tuple[Arg, ...] = (
         norm_max=MAX_OBJECT_SPEED,
     ),
     Arg("initial_state", "str", "episode start", NORMAL, INITIAL_STATES),
+    Arg(
+        "interaction_s",
+        "float",
+        "end the interaction this long after the start (sim s; the trial runner's "
+        f"{contract.EPISODE_S:g}): the hand then holds, and a lockstep simulator advances no "
+        "further until the lift test or the next reset; else it runs on",
+        None,
+        None,
+        1.0 / contract.POLICY_RATE_HZ,
+        3600.0,
+    ),
 )
 
 
@@ -244,6 +255,7 @@ class ResetRequest:
     motion: str = STATIC
     velocity: list[float] | None = None
     initial_state: str = NORMAL
+    interaction_s: float | None = None
 
     def as_dict(self) -> dict:
         return asdict(self)

@@ -500,6 +500,10 @@ class SimNode(Node):
         with lockstep_on_command, a command answering the latest cloud. False when stopping."""
         waited_since = time.monotonic()
         while self._running:
+            if self._interaction_over():  # only the lift test or a reset moves on from here
+                self._step_requests = 0
+                self._cond.wait(timeout=self.lockstep_wait)
+                continue
             if self._step_requests > 0:
                 self._step_requests -= 1
                 return True
@@ -535,6 +539,17 @@ class SimNode(Node):
         """Apply the newest command (or the watchdog's hold) for the coming control period."""
         self._answered = False
         if self.ep.finished:
+            return
+        if self._interaction_over():  # free-running: the hand holds, the clock runs on
+            if self._state != "interaction over":
+                f = self.sim.finger_setpoints()
+                self.sim.set_command(np.zeros((1, 3)), f[None])
+                self._finger_targets = f
+                self._set_state(
+                    "interaction over",
+                    f"t = {self._ep_s():.2f} s: the hand holds until {contract.SRV_LIFT_TEST} or "
+                    f"{contract.SRV_RESET}",
+                )
             return
         cmd = self._cmd
         if cmd is None or cmd.stamp_ns < self.ep_start_ns:
@@ -634,6 +649,11 @@ class SimNode(Node):
 
     def _ep_s(self) -> float:
         return (self.t_ns - self.ep_start_ns) / NS
+
+    def _interaction_over(self) -> bool:
+        """The reset's interaction_s has run (and the lift test has not yet)."""
+        end = self.ep.interaction_ns
+        return end is not None and not self.ep.finished and self.t_ns - self.ep_start_ns >= end
 
     def _object_name(self) -> str:
         """The running episode's object (the default of a reset without one)."""
@@ -775,8 +795,17 @@ class SimNode(Node):
             **start.as_dict(),
             "seed": seed,
             "filter_start": filter_start.tolist(),
+            "interaction_s": req.interaction_s,
         }
         self.ep = episode.Episode(sim, index, start, info)
+        # the interaction's end on the control-period grid (lockstep stops exactly there)
+        self.ep.interaction_ns = (
+            None
+            if req.interaction_s is None
+            else int(round(req.interaction_s * NS / (self.ctrl_sub * self.dt_ns)))
+            * self.ctrl_sub
+            * self.dt_ns
+        )
         self.ep_start_ns = self.t_ns
         self._cmd = None
         self._finger_targets = None
@@ -871,6 +900,14 @@ class SimNode(Node):
             response.message = "lockstep is off: the simulator runs freely (set lockstep:=true)"
             return response
         with self._cond:
+            if self._interaction_over():
+                self._refuse(contract.SRV_STEP)
+                response.success = False
+                response.message = (
+                    f"the interaction ended at t = {self._ep_s():.2f} s (the reset's "
+                    f"interaction_s): call {contract.SRV_LIFT_TEST} or {contract.SRV_RESET}"
+                )
+                return response
             target = self._steps_done + 1
             self._step_requests += 1
             self._cond.notify_all()
