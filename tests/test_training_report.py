@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import json
 
-from grasp_learning import gate, training_report
+from grasp_learning import gate, training_report, trial
 from grasp_learning.train import TrainConfig
 
 
@@ -39,6 +39,39 @@ def test_report_reads_every_figure_from_the_stored_runs(tmp_path):
     assert "not gated" in row2 and "50.0 %" in row2
     assert "stopped at 500,000 of its 1,000,000 steps" in text
     assert (doc.parent / "training" / "selection_curves.png").stat().st_size > 10_000
+
+
+def _curve_records(train_ok: int, unseen_ok: int) -> list[dict]:
+    base = {f: None for f in trial.TrialResult.__dataclass_fields__}
+    recs = [
+        {**base, "cell": "train/static/lift", "success": i < train_ok, "failure_at": None}
+        for i in range(10)
+    ]
+    return recs + [
+        {**base, "cell": "test/static/lift", "success": i < unseen_ok, "failure_at": None}
+        for i in range(20)
+    ]
+
+
+def test_curve_points_are_collected_and_tabled_by_steps(tmp_path):
+    run, results = tmp_path / "runs" / "grasp_s1", tmp_path / "results"
+    _fake_run(run, 1, [0.25, 0.925, 0.85, 0.95])
+    for steps, ok in ((1_000_000, (9, 15)), (500_000, (3, 4))):
+        d = run / "curve" / f"{steps:09d}"
+        d.mkdir(parents=True)
+        v = gate.verdicts(_curve_records(*ok))
+        (d / "gate.json").write_text(json.dumps({**v, "wall_s": 12.0}))
+        (d / "trials.jsonl").write_text("{}\n")
+    dst = training_report.collect(run, "grasp_s1", results)
+    assert sorted(p.name for p in (dst / "curve").iterdir()) == ["000500000", "001000000"]
+    text = training_report.report(results, tmp_path / "docs" / "training.md")
+    rows = [
+        r for r in text.splitlines() if r.startswith("| 0.50 M |") or r.startswith("| 1.00 M |")
+    ]
+    assert len(rows) == 2 and rows[0].startswith(
+        "| 0.50 M | 0.14 h | 30.0 % (3/10) | 20.0 % (4/20)"
+    )
+    assert rows[1].startswith("| 1.00 M | 0.28 h | 90.0 % (9/10) | 75.0 % (15/20) | - |")
 
 
 def test_collect_copies_the_small_logs_and_refuses_a_folder_without_them(tmp_path):

@@ -6,7 +6,9 @@ against env steps and wall time, and each seed's gate, regenerated from `results
 
 A collected run folder holds `config.json`, `progress.csv`, `eval.csv`,
 `eval_close_fingers.csv`, `run.json` (command, seed, commit, machine, when `grasp_train` wrote
-one) and, once gated, `gate/gate.json` + `gate/trials.jsonl` (`grasp_gate --out`).
+one), once gated, `gate/gate.json` + `gate/trials.jsonl` (`grasp_gate --out`), and the
+learning-curve points of saved policies, `curve/<steps>/` (`grasp_gate --curve --model
+runs/<run>/policies/<steps> --out runs/<run>/curve/<steps>`, trials 50-59).
 """
 
 from __future__ import annotations
@@ -37,11 +39,39 @@ def collect(run: Path, name: str, results: Path = RESULTS) -> Path:
         raise SystemExit(f"{run}: no progress.csv (is this a grasp_train run folder?)")
     for f in found:
         shutil.copy2(run / f, dst / f)
-    for f in ("gate.json", "trials.jsonl"):
-        if (run / "gate" / f).exists():
-            (dst / "gate").mkdir(exist_ok=True)
-            shutil.copy2(run / "gate" / f, dst / "gate" / f)
+    gated = [run / "gate"] + sorted((run / "curve").glob("*"))
+    for src in gated:
+        for f in ("gate.json", "trials.jsonl"):
+            if (src / f).exists():
+                to = dst / src.relative_to(run)
+                to.mkdir(parents=True, exist_ok=True)
+                shutil.copy2(src / f, to / f)
     return dst
+
+
+# The learning-curve points' figures: (column, gate.json line)
+CURVE_LINES = (
+    ("training objects, static lift", "training objects, static lift"),
+    ("unseen static lift", "unseen static lift"),
+    ("unseen close-fingers lift", "unseen close-fingers lift"),
+    ("unseen close-fingers recovered", "unseen close-fingers recovered"),
+)
+
+
+def curve_points(folder: Path) -> list[dict]:
+    """The stored learning-curve points of a run, by env steps: each CURVE_LINES figure."""
+    out = []
+    for path in sorted((folder / "curve").glob("*/gate.json")):
+        v = json.loads(path.read_text())
+        by = {x["line"]: x for x in v["lines"]}
+        out.append(
+            {
+                "steps": int(path.parent.name),
+                "wall_s": v.get("wall_s"),
+                "figures": {col: by.get(line) for col, line in CURVE_LINES},
+            }
+        )
+    return sorted(out, key=lambda p: p["steps"])
 
 
 def _close_fingers(path: Path) -> tuple[np.ndarray, np.ndarray] | None:
@@ -93,6 +123,7 @@ def summarize_run(folder: Path) -> dict:
         "info": info,
         "differs": recipe_differences(cfg),
         "gate": gate_v,
+        "curve": curve_points(folder),
         "evals": 0,
     }
     if ev is not None:
@@ -155,6 +186,31 @@ def figure(folders: list[Path], out: Path) -> Path:
 
 def _pct(x: float | None) -> str:
     return "-" if x is None else f"{100 * x:.1f} %"
+
+
+def curve_lines(s: dict, folder: Path) -> list[str]:
+    """The learning-curve points' table: the gate's headline figures at saved policies."""
+    prog = read_progress(folder / "progress.csv")
+    head = ["env steps", "training wall time"] + [c for c, _ in CURVE_LINES]
+    lines = [
+        f"Learning-curve points (trials 50-59, noise-free, 10 per object; `grasp_gate --curve "
+        f"--model runs/{s['name']}/policies/<steps> --out runs/{s['name']}/curve/<steps>`):",
+        "",
+        "| " + " | ".join(head) + " |",
+        "|" + "---|" * len(head),
+    ]
+    for p in s["curve"]:
+        wall = float(np.interp(p["steps"], prog["steps"], prog["wall_s"]))
+        cells = []
+        for col, _ in CURVE_LINES:
+            x = p["figures"].get(col)
+            cells.append(
+                "-" if not x or x["value"] is None else f"{_pct(x['value'])} ({x['k']}/{x['n']})"
+            )
+        lines.append(
+            f"| {p['steps'] / 1e6:.2f} M | {wall / 3600:.2f} h | " + " | ".join(cells) + " |"
+        )
+    return lines + [""]
 
 
 def report(results: Path = RESULTS, doc: Path = DOC) -> str:
@@ -240,6 +296,8 @@ def report(results: Path = RESULTS, doc: Path = DOC) -> str:
             else:
                 lines += ["", gate.table(s["gate"])]
             lines.append("")
+            if s["curve"]:
+                lines += curve_lines(s, _f)
     tp = results / "train_throughput.json"
     if tp.exists():
         t = json.loads(tp.read_text())
