@@ -245,6 +245,14 @@ def table(v: dict) -> str:
         f"mean recovery time on the unseen objects {'-' if t is None else f'{t:.2f} s'} (goal < "
         f"{v['recovery_time_goal_s']} s)."
     )
+    m = v.get("machine")
+    if m is not None and "wall_s" in v:
+        probe = m.get("probe_after", {})
+        rows.append(
+            f"Measured in {v['wall_s'] / 60:.1f} min at commit {v.get('git_commit') or '?'} on "
+            f"{m.get('cpu')} ({m.get('cpus')} CPUs); at the end, "
+            f"{probe.get('text') or probe.get('error', 'no probe')}."
+        )
     return "\n".join(rows)
 
 
@@ -279,9 +287,11 @@ def main(argv: list[str] | None = None) -> int:
         trials="curve" if args.curve else "gate",
         wall_s=round(time.time() - t0, 1),
     )
+    from grasp_learning import machine
     from grasp_learning.export import git_commit
 
     v["git_commit"] = git_commit()
+    v["machine"] = {**machine.describe(), "probe_after": machine.probe(3)}
     (args.out / "gate.json").write_text(json.dumps(v, indent=2) + "\n")
     print(table(v))
     return 0 if v["all_pass"] or args.curve else 1

@@ -304,19 +304,10 @@ def machine() -> dict:
 
 
 def machine_probe(repeats: int) -> dict:
-    """`benchmarks/machine_probe.probe` of the repository (how fast this machine is now)."""
-    path = REPO / "benchmarks" / "machine_probe.py"
-    try:
-        # importable by name: the probe's worker processes (spawned) import it again
-        if str(path.parent) not in sys.path:
-            sys.path.insert(0, str(path.parent))
-        import machine_probe as mod
+    """`grasp_learning.machine.probe`: how fast this machine is now."""
+    from grasp_learning import machine as mach
 
-        reading = mod.probe(repeats)
-        reading["text"] = mod.describe(reading)
-        return reading
-    except Exception as e:  # the table does not depend on it: record why it is missing
-        return {"error": f"{path}: {type(e).__name__}: {e}"}
+    return mach.probe(repeats)
 
 
 def baseline_search_record() -> dict | None:

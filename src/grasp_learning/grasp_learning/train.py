@@ -285,7 +285,7 @@ def _extend_columns(path: Path, columns: list[str]) -> None:
 def _record_run(run_dir: Path, commit: str, resume: bool, argv: list[str] | None) -> None:
     """run.json: the command, commit and machine of each start of the run (a resume appends).
     argv: the equivalent `grasp_train` arguments (default: this process's own)."""
-    from grasp_learning.machine import describe
+    from grasp_learning.machine import describe, probe
 
     path = run_dir / "run.json"
     info = json.loads(path.read_text()) if resume and path.exists() else {}
@@ -294,6 +294,7 @@ def _record_run(run_dir: Path, commit: str, resume: bool, argv: list[str] | None
         "git_commit": commit,
         "started": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
         **describe(),
+        "probe": probe(3),  # how fast the machine was at the start (wall times compare by it)
     }
     info = {**start, "starts": [*info.get("starts", []), start]}
     path.write_text(json.dumps(info, indent=2) + "\n")

@@ -279,6 +279,12 @@ def report(results: Path = RESULTS, doc: Path = DOC) -> str:
                     f"- commit {first.get('git_commit', '?')}, machine: {first.get('cpu', '?')}, "
                     f"{first.get('cpus', '?')} CPUs; started {first.get('started', '?')}",
                 ]
+                lines += [
+                    f"- start {k} ({st.get('started', '?')}, load {st.get('load', '?')}): "
+                    f"{st['probe'].get('text') or st['probe'].get('error')}"
+                    for k, st in enumerate(starts, 1)
+                    if st.get("probe")
+                ]
                 if info.get("note"):
                     lines.append(f"- {info['note']}")
             if s["differs"]:
