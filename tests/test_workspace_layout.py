@@ -67,7 +67,7 @@ def test_package_manifest(pkg: str) -> None:
     assert root.findtext("export/build_type") == "ament_python"
     deps = _exec_depends(pkg)
     assert set(SIBLINGS[pkg]) <= deps, f"{pkg} must depend on {SIBLINGS[pkg]}"
-    assert "rclpy" in deps  # (the rest: test_package_xml_declares_what_the_code_imports)
+    # (that it declares what its code imports: test_package_xml_declares_every_import)
     # no stray dependency on a workspace package outside the declared graph
     assert not (deps & set(PACKAGES)) - set(SIBLINGS[pkg])
     assert "python3-pytest" in {e.text for e in root.iter("test_depend")}

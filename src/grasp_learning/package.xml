@@ -7,8 +7,6 @@
   <maintainer email="grasp@example.com">Grasp stack team</maintainer>
   <license>Apache-2.0</license>
 
-  <exec_depend>rclpy</exec_depend>
-
   <!-- sibling packages of this workspace -->
   <exec_depend>grasp_msgs_py</exec_depend>
   <exec_depend>grasp_sim_node</exec_depend>
@@ -19,10 +17,8 @@
 
   <!-- Python libraries with rosdep keys -->
   <exec_depend>python3-numpy</exec_depend>
-  <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-tqdm</exec_depend>
-  <exec_depend>python3-yaml</exec_depend>
   <!-- without rosdep keys, from requirements.txt (pip): torch, stable-baselines3, gymnasium, tensorboard, safetensors,
        ray (grasp_study) -->
 

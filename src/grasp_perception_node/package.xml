@@ -8,11 +8,8 @@
   <license>Apache-2.0</license>
 
   <exec_depend>rclpy</exec_depend>
-  <exec_depend>rcl_interfaces</exec_depend>
-  <exec_depend>builtin_interfaces</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
-  <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>visualization_msgs</exec_depend>
 
   <!-- sibling packages of this workspace -->
@@ -20,7 +17,6 @@
 
   <!-- Python libraries with rosdep keys -->
   <exec_depend>python3-numpy</exec_depend>
-  <exec_depend>python3-scipy</exec_depend>
   <!-- without rosdep keys, from requirements.txt (pip): open3d -->
 
   <test_depend>python3-pytest</test_depend>

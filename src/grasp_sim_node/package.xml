@@ -9,13 +9,10 @@
 
   <exec_depend>rclpy</exec_depend>
   <exec_depend>rcl_interfaces</exec_depend>
-  <exec_depend>builtin_interfaces</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
-  <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>std_srvs</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
-  <exec_depend>visualization_msgs</exec_depend>
 
   <!-- sibling packages of this workspace -->
   <exec_depend>grasp_msgs_py</exec_depend>
@@ -25,7 +22,6 @@
   <!-- Python libraries with rosdep keys -->
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
-  <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>  <!-- render_scene: colour maps, cloud figure -->
   <exec_depend>python3-pil</exec_depend>  <!-- render_scene: PNG files -->
   <!-- without rosdep keys, from requirements.txt (pip): mujoco, open3d (Embree rays), trimesh,
