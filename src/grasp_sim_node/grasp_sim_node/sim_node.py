@@ -43,6 +43,10 @@ Names are relative (a stack in /robot1 publishes /robot1/grasp/...); /clock stay
 namespaced stack remaps it. Objects are prepared (mesh loading and processing) outside the
 simulator's lock while the loop goes on; at most sim_cache_size simulators are kept.
 
+A reset's `interaction_s` ends the interaction there (the trial runner's 8 s): a lockstep
+simulator then advances no further (/grasp/step is refused) and a free-running one holds the
+hand, until /grasp/lift_test or the next /grasp/reset.
+
 Sim time stays monotonic across resets (a new episode starts one control period after the end
 of the last); the lift test runs atomically (as fast as possible) and its end state is then
 published at its end time. After the lift test the episode is finished: commands are ignored
@@ -502,6 +506,11 @@ class SimNode(Node):
         while self._running:
             if self._interaction_over():  # only the lift test or a reset moves on from here
                 self._step_requests = 0
+                self._set_state(
+                    "interaction over",
+                    f"t = {self._ep_s():.2f} s: waiting for {contract.SRV_LIFT_TEST} or "
+                    f"{contract.SRV_RESET}",
+                )
                 self._cond.wait(timeout=self.lockstep_wait)
                 continue
             if self._step_requests > 0:
