@@ -280,3 +280,42 @@ def test_parallel_workers_give_the_same_episodes():
             par.seed(7)
     finally:
         par.close()
+
+
+def test_training_push_fires_once_when_the_hand_comes_near(specs):
+    """p_push: a normal static episode's object gets the reactive task's push (REACTIVE_SPEED,
+    horizontal) at the first step whose hand is within REACTIVE_DISTANCE, once; forced starts
+    (the trial runner's) and p_push 0 draw no push and keep their random streams."""
+    from grasp_msgs_py.services import REACTIVE_DISTANCE, REACTIVE_SPEED
+    from grasp_policy_node.scripted import ScriptedPolicy
+    from grasp_sim_node.reactive import hand_object_distance
+
+    cfg = EnvConfig(p_close_fingers=0.0, p_shallow_grasp=0.0, p_push=1.0)
+    env = GraspVecEnv(2, cfg, seed=5, objects=specs[:1])
+    obs = env.reset()
+    assert np.isfinite(env.push_armed).all()
+    assert np.linalg.norm(env.push_armed, axis=1) == pytest.approx([REACTIVE_SPEED] * 2)
+    assert (env.push_armed[:, 2] == 0.0).all()
+    policy = ScriptedPolicy(2)
+    pushed_at = [None, None]
+    for k in range(150):
+        before = env.sim.object_vel()[:, :3].copy()
+        armed = np.isfinite(env.push_armed[:, 0])
+        obs, *_ = env.advance(policy(obs))
+        near = hand_object_distance(env.sim) < REACTIVE_DISTANCE
+        assert not (armed & near & np.isfinite(env.push_armed[:, 0])).any()  # fires at once
+        for e in range(2):
+            if armed[e] and not np.isfinite(env.push_armed[e, 0]):
+                pushed_at[e] = k
+                jump = env.sim.object_vel()[e, :3] - before[e]
+                assert np.linalg.norm(jump[:2]) > 0.5 * REACTIVE_SPEED, jump
+        if all(p is not None for p in pushed_at):
+            break
+    assert all(p is not None for p in pushed_at), "the hand never came near"
+    # the trial runner's forced starts and a config without pushes draw none, same streams
+    plain = GraspVecEnv(1, EnvConfig(p_close_fingers=0.0, p_shallow_grasp=0.0), seed=5)
+    pushy = GraspVecEnv(1, cfg, seed=5)
+    for e in (plain, pushy):
+        e.force_start(0, obj=0, kind="normal", motion="static")
+    np.testing.assert_array_equal(plain.reset(), pushy.reset())
+    assert not np.isfinite(pushy.push_armed).any()

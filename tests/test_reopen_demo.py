@@ -11,6 +11,7 @@ import pytest
 from grasp_learning import reopen_demo
 from grasp_learning.evaluate import load_env_config
 from grasp_msgs_py import actions
+from grasp_msgs_py.services import REACTIVE_SPEED
 from grasp_policy_node.policy import LearnedPolicy, read_card
 
 SHIPPED = Path(__file__).resolve().parents[1] / "models" / "ppo_grasp"
@@ -96,5 +97,5 @@ def test_collection_pushes_armed_episodes_once_the_hand_is_near(monkeypatch):
     )  # as reopen_demo.collect calls it
     assert pushed.tolist() == [0]  # armed and near; env 1 is armed but far, env 2 not armed
     dv = env.sim.object_vel()[:, :3] - before
-    assert np.linalg.norm(dv[0]) == pytest.approx(trial.REACTIVE_SPEED) and dv[0, 2] == 0.0
+    assert np.linalg.norm(dv[0]) == pytest.approx(REACTIVE_SPEED) and dv[0, 2] == 0.0
     np.testing.assert_allclose(dv[1:], 0.0)

@@ -60,6 +60,10 @@ class EnvConfig:
     # Motion of normal starts (probabilities; the rest are static).
     p_slide: float = 0.0
     p_carried: float = 0.0
+    # Of the normal static starts: the share whose object gets the reactive task's push (the
+    # trial runner's, services.REACTIVE_SPEED once the hand is within REACTIVE_DISTANCE), a
+    # failure to recover from during training (beyond the paper; the trial runner ignores it)
+    p_push: float = 0.0
     noise_sigma: float = 0.0  # Eq. 7 noise on the raw cloud (m); the paper trains noise-free
     terminate_on_self_collision: bool = True
     terminate_on_ground: bool = True  # the hand touching the ground ends the episode too
@@ -98,7 +102,7 @@ class EnvConfig:
             raise ValueError(
                 f"finger_speed_scale must be positive, not {self.finger_speed_scale!r}"
             )
-        probs = ("p_close_fingers", "p_shallow_grasp", "p_slide", "p_carried")
+        probs = ("p_close_fingers", "p_shallow_grasp", "p_slide", "p_carried", "p_push")
         for name in probs:
             if not 0.0 <= getattr(self, name) <= 1.0:
                 raise ValueError(f"{name} must lie in [0, 1], not {getattr(self, name)!r}")

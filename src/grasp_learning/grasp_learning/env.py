@@ -25,7 +25,15 @@ import numpy as np
 from grasp_learning import reward, schedule
 from grasp_learning.config import EnvConfig, default_config
 from grasp_msgs_py import actions, hand, obs_layout
-from grasp_msgs_py.services import CARRIED, CLOSE_FINGERS, NORMAL, SHALLOW_GRASP, SLIDE, STATIC
+from grasp_msgs_py.services import (
+    CARRIED,
+    CLOSE_FINGERS,
+    NORMAL,
+    REACTIVE_DISTANCE,
+    SHALLOW_GRASP,
+    SLIDE,
+    STATIC,
+)
 from grasp_perception_node.noise import add_noise
 from grasp_perception_node.observation import Perception, PerceptionResult
 from grasp_perception_node.segmentation import rgb8
@@ -34,6 +42,7 @@ from grasp_sim_node import episode, lift
 from grasp_sim_node import objects as objmod
 from grasp_sim_node.grasp_state import relative_speed, secured_contacts
 from grasp_sim_node.object_spec import ObjectSpec
+from grasp_sim_node.reactive import hand_object_distance, push_vector
 from grasp_sim_node.sim import GraspSim, SimConfig
 
 
@@ -86,6 +95,8 @@ class GraspVecEnv:
         self.last_targets = np.zeros((n_envs, 4))
         # A fixed start may be requested for the next reset of an env (trial runner, tests).
         self._forced: dict[int, dict] = {}
+        # each env's training push (cfg.p_push), world frame, until it fires (nan: none armed)
+        self.push_armed = np.full((n_envs, 3), np.nan)
 
     # ------------------------------------------------------------------ seeding / resets
     def seed(self, seed: int, env_index_offset: int = 0) -> None:
@@ -138,6 +149,9 @@ class GraspVecEnv:
             motion = STATIC
         motion = forced.get("motion", motion)
         start = episode.draw_start(rng, self.specs[obj], kind, motion, forced.get("placement"))
+        if cfg.p_push > 0.0 and kind == NORMAL and motion == STATIC and "kind" not in forced:
+            if rng.uniform() < cfg.p_push:  # (drawn only when pushes are on: streams unchanged)
+                start.push = push_vector(rng)
         return EpisodeStart(obj, kind, motion), start
 
     def reset_envs(self, env_ids: np.ndarray) -> np.ndarray:
@@ -150,6 +164,7 @@ class GraspVecEnv:
             self.filter.lowpass.state[e] = episode.apply_start(
                 self.sim, int(e), self.starts[e].obj, start, self.cfg.action
             )
+            self.push_armed[e] = np.nan if start.push is None else start.push
         self.perception.set_object_color(self.obj_rgb[[self.starts[e].obj for e in ids]], ids)
         q = self.sim.finger_q()[ids]
         tau = self.sim.finger_tau()[ids] / hand.TAU_MAX
@@ -244,7 +259,23 @@ class GraspVecEnv:
         truncated = (self.steps >= self.cfg.max_steps + self.cfg.lift_steps) & ~terminated
         self.last, self.last_contacts = res, c
         self.obs = res.obs.astype(np.float32)
+        self._training_pushes(res, ~lifting)
         return self.obs.copy(), rew, terminated, truncated, terms, c
+
+    def _training_pushes(self, res: PerceptionResult, interacting: np.ndarray) -> None:
+        """Fire each armed training push whose hand is within REACTIVE_DISTANCE of the object
+        (true distance, checked only where the perceived one is near), as the trial runner's
+        reactive push does after a step: the next step starts from the pushed object."""
+        armed = np.isfinite(self.push_armed[:, 0]) & interacting
+        if not armed.any():
+            return
+        near = armed & (np.asarray(res.d).min(axis=1) < 3 * REACTIVE_DISTANCE)
+        cand = np.flatnonzero(near)
+        if not len(cand):
+            return
+        for e in cand[hand_object_distance(self.sim, cand) < REACTIVE_DISTANCE]:
+            self.sim.push([e], self.push_armed[e][None])
+            self.push_armed[e] = np.nan
 
     def _lift_command(self, lifting: np.ndarray) -> None:
         """The lift test's wrist motion for the envs in their lift phase: LIFT_SPEED until the

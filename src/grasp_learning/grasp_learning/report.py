@@ -49,6 +49,7 @@ GOALS = {
 TRAINING_KEYS = {
     "slide": "p_slide",
     "carried": "p_carried",
+    "reactive": "p_push",
     "close_fingers": "p_close_fingers",
     "shallow_grasp": "p_shallow_grasp",
 }

@@ -31,6 +31,7 @@ ENV_KEYS = (
     "p_shallow_grasp",
     "p_slide",
     "p_carried",
+    "p_push",
     "noise_sigma",
     "finger_speed_scale",
 )

@@ -47,13 +47,12 @@ from grasp_msgs_py.services import (
     MOTIONS,
     NORMAL,
     REACTIVE_DISTANCE,
-    REACTIVE_SPEED,
     STATIC,
 )
 from grasp_sim_node import episode, lift
 from grasp_sim_node.episode import PROX, GraspTracker, secure_now
 from grasp_sim_node.object_spec import ObjectSpec
-from grasp_sim_node.reactive import hand_object_distance
+from grasp_sim_node.reactive import hand_object_distance, push_vector
 
 REACTIVE = "reactive"  # a normal static start whose object is pushed as the hand comes near
 TASKS = (*MOTIONS, REACTIVE, *KEY_STARTS)  # a normal start of each motion, the push, key starts
@@ -128,13 +127,6 @@ def reactive_push(env: GraspVecEnv, armed: np.ndarray, rngs) -> np.ndarray:
     for e in pushed:
         env.sim.push([e], push_vector(rngs[e])[None])
     return pushed
-
-
-def push_vector(rng: np.random.Generator) -> np.ndarray:
-    """The reactive push's velocity change (3,), world frame: REACTIVE_SPEED in a horizontal
-    direction drawn from `rng` (a trial's push stream, default_rng([seed, 1]))."""
-    ang = rng.uniform(0, 2 * np.pi)
-    return np.array([np.cos(ang), np.sin(ang), 0.0]) * REACTIVE_SPEED
 
 
 def trial_start(

@@ -57,6 +57,7 @@ class Start:
     obj_vel: np.ndarray | None = None  # (2,) initial sliding velocity
     carried_vel: np.ndarray | None = None  # (2,) carried velocity
     key: key_states.KeyStart | None = None
+    push: np.ndarray | None = None  # (3,) a training push armed for this episode (learning env)
 
     @property
     def velocity(self) -> np.ndarray | None:

@@ -11,9 +11,17 @@ from __future__ import annotations
 import numpy as np
 
 from grasp_msgs_py import hand
+from grasp_msgs_py.services import REACTIVE_SPEED
 from grasp_sim_node.sim import GraspSim
 
 MAX_VERTICES = 3000  # the object's surface is sampled down to about this many mesh vertices
+
+
+def push_vector(rng: np.random.Generator) -> np.ndarray:
+    """The reactive push's velocity change (3,), world frame: REACTIVE_SPEED in a horizontal
+    direction drawn from `rng` (a trial's push stream, or a training episode's own)."""
+    ang = rng.uniform(0, 2 * np.pi)
+    return np.array([np.cos(ang), np.sin(ang), 0.0]) * REACTIVE_SPEED
 
 
 def hand_object_distance(sim: GraspSim, envs: np.ndarray | None = None) -> np.ndarray:
