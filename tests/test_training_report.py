@@ -88,3 +88,22 @@ def test_collect_copies_the_small_logs_and_refuses_a_folder_without_them(tmp_pat
         assert "no progress.csv" in str(e)
     else:
         raise AssertionError("collect accepted a folder without progress.csv")
+
+
+def test_ship_decision_comes_from_the_stored_gates(tmp_path):
+    results, doc = tmp_path / "results", tmp_path / "docs" / "training.md"
+    _fake_run(results / "grasp_s1", 1, [0.25, 0.95])
+    from grasp_learning.train import RECIPE
+
+    recipe = TrainConfig.from_file(RECIPE).to_dict()  # a run of today's recipe
+    (results / "grasp_s1" / "config.json").write_text(json.dumps({**recipe, "seed": 1}))
+    (results / "grasp_s1" / "gate").mkdir()
+    seed = gate.verdicts(_curve_records(10, 17))  # 2 lines measured and passed, 10 not
+    (results / "grasp_s1" / "gate" / "gate.json").write_text(json.dumps(seed))
+    shipped = tmp_path / "results" / "ppo_grasp" / "gate"
+    shipped.mkdir(parents=True)
+    (shipped / "gate.json").write_text(json.dumps(gate.verdicts(_curve_records(10, 10))))
+    text = training_report.report(results, doc)
+    assert "## The shipped policy on the same gate" in text
+    assert "`models/ppo_grasp` stays**: no seed of the recipe passes the gate (the best, " in text
+    assert "`grasp_s1`, passes 2 of 12 lines; the shipped policy 1)" in text

@@ -213,6 +213,60 @@ def curve_lines(s: dict, folder: Path) -> list[str]:
     return lines + [""]
 
 
+SHIPPED_GATE = Path("ppo_grasp") / "gate" / "gate.json"  # the shipped policy's gate, stored
+
+
+def ship_lines(results: Path, runs: list[tuple[Path, dict]]) -> list[str]:
+    """The ship decision from the stored gates: the passing seed that scores best on the
+    selection range replaces models/ppo_grasp unless the shipped policy, on the same gate,
+    passes more lines (ties: the mean of the gate's percentages)."""
+    path = results / SHIPPED_GATE
+    if not path.exists():
+        return []
+    shipped = json.loads(path.read_text())
+    lines = [
+        "## The shipped policy on the same gate",
+        "",
+        f"`models/ppo_grasp` on the rate-limited simulator, the same trials "
+        f"(`grasp_gate --model models/ppo_grasp --out results/{SHIPPED_GATE.parent}`):",
+        "",
+        gate.table(shipped),
+        "",
+    ]
+    passing = [
+        s for _f, s in runs if s["gate"] is not None and s["gate"]["all_pass"] and not s["differs"]
+    ]
+    if not passing:
+        gated = [s for _f, s in runs if s["gate"] is not None and not s["differs"]]
+        best = max(gated, key=lambda s: s["gate"]["passed"], default=None)
+        lines.append(
+            "**Ship decision: `models/ppo_grasp` stays**: no seed of the recipe passes the gate"
+            + (
+                f" (the best, `{best['name']}`, passes {best['gate']['passed']} of "
+                f"{len(best['gate']['lines'])} lines; the shipped policy {shipped['passed']})."
+                if best
+                else "."
+            )
+        )
+    else:
+        cand = max(passing, key=lambda s: s.get("best_lift", 0.0))
+        g = cand["gate"]
+        better = (g["passed"], g["mean_of_percentages"]) > (
+            shipped["passed"],
+            shipped["mean_of_percentages"],
+        )
+        lines.append(
+            f"**Ship decision: `{cand['name']}`** (best selection lift among the passing seeds) "
+            + (
+                "replaces `models/ppo_grasp`"
+                if better
+                else f"does not replace `models/ppo_grasp`, which passes {shipped['passed']} lines"
+            )
+            + f": {g['passed']} against {shipped['passed']} lines."
+        )
+    return lines + [""]
+
+
 def report(results: Path = RESULTS, doc: Path = DOC) -> str:
     folders = sorted(p for p in results.glob("grasp_s*") if (p / "progress.csv").exists())
     lines = [
@@ -304,6 +358,7 @@ def report(results: Path = RESULTS, doc: Path = DOC) -> str:
             lines.append("")
             if s["curve"]:
                 lines += curve_lines(s, _f)
+    lines += ship_lines(results, runs)
     tp = results / "train_throughput.json"
     if tp.exists():
         t = json.loads(tp.read_text())
