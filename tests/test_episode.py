@@ -72,7 +72,9 @@ def test_a_request_replaces_the_drawn_pose_and_keeps_the_motion(cube):
     assert episode.with_request(static, None, None, None, [0.2, 0.0]).velocity is None
 
 
-@pytest.mark.parametrize("task,index", [("static", 1), ("close_fingers", 0)])
+@pytest.mark.parametrize(
+    "task,index", [pytest.param("static", 1, marks=pytest.mark.slow), ("close_fingers", 0)]
+)
 def test_the_node_episode_tracks_the_grasp_as_the_trial_runner_does(cube, task, index):
     """An Episode reading the trial runner's simulator after every control step reports the
     trial's secured grasp, failure, recovery and reopening contacts (one tracker)."""

@@ -74,6 +74,7 @@ def test_scheduled_values_reach_the_running_envs_and_survive_resume(tmp_path):
     at each rollout's start: the values of the schedule at that step, also after --resume."""
     cfg = TrainConfig.from_file(SMOKE)  # 4 envs x 16 steps: rollouts start at 0, 64, 128, ...
     assert cfg.n_workers == 2
+    cfg.probe_repeats = 0  # (no speed is measured here)
     cfg.schedule = {
         "env.p_close_fingers": {"points": [[0, 0.0], [64, 0.5]], "interp": "step"},
         "env.reward_scales.approach": [[0, 0.0], [128, 1.0]],

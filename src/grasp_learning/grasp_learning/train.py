@@ -84,6 +84,8 @@ class TrainConfig:
     """VecNormalize reward scaling (statistics saved with checkpoints)"""
     checkpoint_minutes: float = 4.0
     """wall minutes between checkpoints"""
+    probe_repeats: int = 3
+    """machine probe blocks timed at each start, in run.json beside the wall time (0: none)"""
     eval_every: int = 100_000
     """env steps between evaluations through the trial runner"""
     eval_trials: int = 5
@@ -130,6 +132,8 @@ class TrainConfig:
         for name in ("eval_every", "eval_trials"):
             if not isinstance(getattr(self, name), int) or getattr(self, name) < 1:
                 raise ValueError(f"{name} must be a positive integer")
+        if not isinstance(self.probe_repeats, int) or self.probe_repeats < 0:
+            raise ValueError(f"probe_repeats must be an integer >= 0, not {self.probe_repeats!r}")
         if self.activation not in ACTIVATIONS:
             raise ValueError(f"activation must be one of {sorted(ACTIVATIONS)}")
         if not self.hidden or any(not isinstance(h, int) or h < 1 for h in self.hidden):
@@ -282,7 +286,9 @@ def _extend_columns(path: Path, columns: list[str]) -> None:
     os.replace(tmp, path)
 
 
-def _record_run(run_dir: Path, commit: str, resume: bool, argv: list[str] | None) -> None:
+def _record_run(
+    run_dir: Path, commit: str, resume: bool, argv: list[str] | None, probe_repeats: int = 3
+) -> None:
     """run.json: the command, commit and machine of each start of the run (a resume appends).
     argv: the equivalent `grasp_train` arguments (default: this process's own)."""
     from grasp_learning.machine import describe, probe
@@ -294,8 +300,9 @@ def _record_run(run_dir: Path, commit: str, resume: bool, argv: list[str] | None
         "git_commit": commit,
         "started": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
         **describe(),
-        "probe": probe(3),  # how fast the machine was at the start (wall times compare by it)
     }
+    if probe_repeats > 0:  # how fast the machine was at the start (wall times compare by it)
+        start["probe"] = probe(probe_repeats)
     info = {**start, "starts": [*info.get("starts", []), start]}
     path.write_text(json.dumps(info, indent=2) + "\n")
 
@@ -372,7 +379,7 @@ def train(
     commit = git_commit()  # the code this process loaded, not whatever HEAD is at an evaluation
     run_dir.mkdir(parents=True, exist_ok=True)
     old_env = _previous_env_config(run_dir / "config.json")
-    _record_run(run_dir, commit, resume, argv)
+    _record_run(run_dir, commit, resume, argv, cfg.probe_repeats)
     (run_dir / "config.json").write_text(json.dumps(cfg.to_dict(), indent=2) + "\n")
     venv = make_venv(cfg)
     model = make_model(cfg, venv)

@@ -101,6 +101,9 @@ def recipe_differences(cfg: dict) -> list[str]:
         cfg["env"] = json.loads(json.dumps(EnvConfig.from_dict(cfg["env"]).to_dict()))
     except (KeyError, TypeError, ValueError):
         pass  # an env config today's code cannot read: compared as stored
+    # so did the trainer's (probe_repeats, ...): their defaults where the stored run has none
+    defaults = json.loads(json.dumps(TrainConfig().to_dict()))
+    cfg = {**{k: v for k, v in defaults.items() if k != "env"}, **cfg}
     return [k for k in _diff(cfg, recipe) if k not in ("seed", "total_timesteps")]
 
 
