@@ -246,7 +246,6 @@ class Episode:
         self.self_collision = False
         self.ground = False
         self.lift: dict | None = None
-        self.interaction_ns: int | None = None  # sim_node: the reset's interaction_s, in ns
 
     @property
     def secured(self) -> bool:

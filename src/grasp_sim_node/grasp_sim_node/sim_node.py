@@ -246,6 +246,7 @@ class SimNode(Node):
         self.t_ns = 0
         self.ep: episode.Episode | None = None  # None until the first reset, in __init__
         self.ep_start_ns = 0  # the running episode's start (sim time)
+        self.ep_length_ns: int | None = None  # its reset's interaction_s (None: unlimited)
         self._cmd: _Command | None = None
         self._finger_targets: np.ndarray | None = None
         self._state = "starting"
@@ -661,7 +662,7 @@ class SimNode(Node):
 
     def _interaction_over(self) -> bool:
         """The reset's interaction_s has run (and the lift test has not yet)."""
-        end = self.ep.interaction_ns
+        end = self.ep_length_ns
         return end is not None and not self.ep.finished and self.t_ns - self.ep_start_ns >= end
 
     def _object_name(self) -> str:
@@ -807,8 +808,8 @@ class SimNode(Node):
             "interaction_s": req.interaction_s,
         }
         self.ep = episode.Episode(sim, index, start, info)
-        # the interaction's end on the control-period grid (lockstep stops exactly there)
-        self.ep.interaction_ns = (
+        # the interaction's length on the control-period grid (lockstep stops exactly there)
+        self.ep_length_ns = (
             None
             if req.interaction_s is None
             else int(round(req.interaction_s * NS / (self.ctrl_sub * self.dt_ns)))
