@@ -302,8 +302,8 @@ def stack_lines(records: list[dict]) -> list[str]:
         "The first trials of two rows again, through sim_node, perception_node and policy_node "
         "in lockstep (`grasp_learning.stack_trials`: the same starts, pushes and seeds, an 8 s "
         "interaction, then /grasp/lift_test), noise-free, beside the same trials offline. The "
-        "clouds travel as float32, so a learned policy in contact can part ways from its offline "
-        "twin; the rates, not single trials, are what should agree.",
+        "clouds travel as float32, and a trial in contact can part ways from its offline twin "
+        "(or from its own rerun); the rates, not single trials, are what should agree.",
         "",
     ]
     offline = {(r["row"], r["obj"], r["index"]): r for r in records if not r["noise"]}

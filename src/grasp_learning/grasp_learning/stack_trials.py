@@ -6,9 +6,9 @@ Each trial: /grasp/reset at the trial's start (its pose from `trial.trial_start`
 interaction ending after the offline episode's length, for the reactive task a push armed at
 the trial runner's trigger distance, then /grasp/lift_test. What differs from offline: the
 clouds travel as float32 (observations up to 1e-5 apart, tests/test_nodes_parity.py), which a
-learned policy in contact can amplify (the scripted baseline's trials come out the same), one
-simulation per trial, and a self-collision or ground contact does not end the interaction
-early.
+policy in contact can amplify (the same stack trial of the scripted baseline has come out up to
+1 cm apart in clearance between runs: not traced yet), one simulation per trial, and a
+self-collision or ground contact does not end the interaction early.
 The nodes' own answers (secured grasp, recovery time, reopening contacts) come from the same
 tracker as the trial runner's (`grasp_sim_node.episode`).
 """
