@@ -97,6 +97,22 @@ def test_grasps_the_cube_and_lifts_it(stack) -> None:
     # the episode is over: a second lift test is refused, and nothing changes
     ok, reason = client.request(contract.SRV_LIFT_TEST, test="lift")
     assert not ok and "already ran" in reason
+    # a finished lockstep episode awaits no command: no "waiting ... re-publishing" (every
+    # lockstep_wait_s, 0.1 s) in the two ~/stats reports (every 2 s) that follow
+    seen = client.stats_received.get("sim_node", 0)
+    deadline = time.monotonic() + 10
+    while client.stats_received.get("sim_node", 0) < seen + 1:
+        alive()
+        assert time.monotonic() < deadline, "no ~/stats from sim_node"
+        time.sleep(0.05)
+    first = client.stats["sim_node"]
+    while client.stats_received.get("sim_node", 0) < seen + 2:
+        alive()
+        assert time.monotonic() < deadline, "no ~/stats from sim_node"
+        time.sleep(0.05)
+    last = client.stats["sim_node"]
+    assert last["state"] == "finished", last
+    assert last["lockstep_republish"] == first["lockstep_republish"], (first, last)
 
 
 @pytest.mark.slow

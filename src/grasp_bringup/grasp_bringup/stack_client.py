@@ -34,6 +34,7 @@ class StackClient:
     info: dict | None = None
     events: list[Event] = field(default_factory=list)
     stats: dict = field(default_factory=dict)
+    stats_received: dict = field(default_factory=dict)  # node -> ~/stats reports seen
     handles_lost: int = 0  # wait sets that met an entity destroyed meanwhile (see _spin)
 
     def __post_init__(self) -> None:
@@ -143,10 +144,10 @@ class StackClient:
             pass
 
     def _on_stats(self, node: str, msg: Any) -> None:
-
         try:
             with self._lock:
                 self.stats[node] = json.loads(msg.data)
+                self.stats_received[node] = self.stats_received.get(node, 0) + 1
         except ValueError:
             pass
 

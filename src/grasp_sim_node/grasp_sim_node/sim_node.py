@@ -50,7 +50,8 @@ hand, until /grasp/lift_test or the next /grasp/reset.
 Sim time stays monotonic across resets (a new episode starts one control period after the end
 of the last); the lift test runs atomically (as fast as possible) and its end state is then
 published at its end time. After the lift test the episode is finished: commands are ignored
-(the hand holds) until the next /grasp/reset.
+(the hand holds) until the next /grasp/reset, and a lockstep simulator awaits no command (it
+re-publishes nothing; /grasp/step still advances it).
 """
 
 from __future__ import annotations
@@ -517,6 +518,10 @@ class SimNode(Node):
             if self._step_requests > 0:
                 self._step_requests -= 1
                 return True
+            if self.ep.finished:  # the lift test ran: no command is awaited until a reset
+                self._cond.wait(timeout=self.lockstep_wait)
+                waited_since = time.monotonic()
+                continue
             if self.on_command and self._answered:
                 return True
             remaining = self.lockstep_wait - (time.monotonic() - waited_since)
