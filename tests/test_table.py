@@ -230,6 +230,40 @@ def test_figures_from_a_stored_trial(quick, tmp_path):
     assert "not rendered" in md  # the others
 
 
+def test_stack_rows_are_reported_beside_their_offline_lift_trials():
+    """Each stack trial meets the offline lift trial of the same row, object and index, though
+    a shake trial with the same key is stored after it."""
+
+    def rec(row: str, index: int, test: str, success: bool, noise: bool = False) -> dict:
+        return {
+            "row": row,
+            "obj": OBJECT,
+            "task": "static",
+            "index": index,
+            "noise": noise,
+            "test": test,
+            "success": success,
+            "reason": "ok" if success else "dropped",
+            "recovery_time": None,
+            "failure_at": None,
+            "ground_travel": None,
+        }
+
+    records = [
+        rec("static", 30, "lift", True),
+        rec("static", 30, "shake", False),
+        rec("static", 31, "lift", False),
+        rec("static", 31, "shake", False),
+        rec("static", 30, "lift", False, noise=True),
+        rec("stack_static", 30, "lift", True),
+        rec("stack_static", 31, "lift", True),
+    ]
+    line = next(x for x in report.stack_lines(records) if x.startswith("| Static, node stack"))
+    cols = [c.strip() for c in line.strip("|").split("|")]
+    assert cols[1] == "2" and cols[2].startswith("100 ") and cols[3].startswith("50 "), cols
+    assert cols[-1] == "1 of 2", cols
+
+
 @pytest.mark.slow
 def test_stack_rows_run_the_offline_trials_through_the_nodes(tmp_path, monkeypatch):
     """--stack-trials: the Static and Reactive rows' first trial again through the three nodes

@@ -306,8 +306,11 @@ def stack_lines(records: list[dict]) -> list[str]:
         "(or from its own rerun); the rates, not single trials, are what should agree.",
         "",
     ]
-    offline = {(r["row"], r["obj"], r["index"]): r for r in records if not r["noise"]}
-    offline = {k: v for k, v in offline.items() if v["test"] == "lift"}
+    offline = {
+        (r["row"], r["obj"], r["index"]): r
+        for r in records
+        if not r["noise"] and r["test"] == "lift"  # (the shake trial has the same key)
+    }
     body = []
     for row in table.STACK_ROWS:
         got = [r for r in stack if r["row"] == row.name]
