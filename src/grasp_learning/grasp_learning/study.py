@@ -640,48 +640,38 @@ def _record_attempt(run: Path, attempt: dict) -> list[dict]:
 
 
 # ----------------------------------------------------------------------------- the driver
-def init_ray(address: str | None, cpus: int):
-    """The cluster at `address` / RAY_ADDRESS, else a local Ray instance with this machine's
-    CPUs (at least `cpus`, one job's): two here, so one job runs at a time."""
-    os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")  # nothing leaves the machine
-    import ray
-
-    address = address or os.environ.get("RAY_ADDRESS")
-    kw = dict(include_dashboard=False, logging_level="ERROR", log_to_driver=False)
-    if address:
-        ray.init(address=address, **kw)
-    else:
-        n = max(cpus, os.cpu_count() or 1)
-        ray.init(address="local", num_cpus=n, object_store_memory=100 * 2**20, **kw)
-    return ray
-
-
 def run_jobs(jobs: list[Job], address: str | None, cpus_per_job: int, record: dict) -> list[dict]:
-    """Run `jobs` as Ray tasks (`cpus_per_job` CPUs each); returns their summaries in order of
-    completion. `record` (the study invocation's entry in study.json) is updated as they end."""
+    """Run `jobs` as Ray tasks (`cpus_per_job` CPUs each, `grasp_learning.ray_jobs`: a local
+    instance with this machine's CPUs, two here, so one job runs at a time); returns their
+    summaries in order of completion. `record` (the study invocation's entry in study.json) is
+    updated as they end."""
+    from grasp_learning import ray_jobs
     from grasp_learning.study import run_job as job_fn  # by module name, also under -m
 
-    ray = init_ray(address, cpus_per_job)
+    out: list[dict] = []
+
+    def done(job: Job, res: dict) -> None:
+        out.append(res)
+        if res["status"] == "finished":
+            record["finished"].append(res["run"])
+        record["last_progress"] = time.time()
+        _save_record(Path(job.run_dir).parent, record)
+        print(_describe_result(res), flush=True)
+
+    def failed(job: Job, e: Exception) -> None:  # the job's traceback is in its job.log
+        done(job, {"run": job.name, "status": "failed", "error": f"{type(e).__name__}: {e}"})
+
     # a worker that dies (killed, out of memory) is retried: the job resumes from its checkpoint
-    task = ray.remote(num_cpus=cpus_per_job, max_retries=2)(job_fn)
-    refs = {task.remote(dataclasses.asdict(j)): j for j in jobs}
-    out = []
-    try:
-        while refs:
-            ready, _ = ray.wait(list(refs), num_returns=1)
-            job = refs.pop(ready[0])
-            try:
-                res = ray.get(ready[0])
-            except Exception as e:  # the job's traceback is in its job.log
-                res = {"run": job.name, "status": "failed", "error": f"{type(e).__name__}: {e}"}
-            out.append(res)
-            if res["status"] == "finished":
-                record["finished"].append(res["run"])
-            record["last_progress"] = time.time()
-            _save_record(Path(job.run_dir).parent, record)
-            print(_describe_result(res), flush=True)
-    finally:
-        ray.shutdown()
+    ray_jobs.run_tasks(
+        job_fn,
+        [(j, (dataclasses.asdict(j),)) for j in jobs],
+        done,
+        address=address,
+        num_cpus=max(cpus_per_job, os.cpu_count() or 1),
+        cpus_per_task=cpus_per_job,
+        max_retries=2,
+        on_error=failed,
+    )
     return out
 
 

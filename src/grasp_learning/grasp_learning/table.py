@@ -9,8 +9,9 @@ lift and the shake test as separate trials, at trial indices `trial.TABLE` (30-3
 A job is one cell of one object: (row, noise, test, object), its trials batched in one
 simulation batch (`trial.run_trials`; a learned policy's batched inference depends on the
 batch, so a job's trials always run together). Jobs are independent and picklable (`Job`,
-`Context`, `run_job`): they run on a process pool here and can be dispatched by any other
-executor (Ray) unchanged. Each finished job appends its trials' records to
+`Context`, `run_job`): they run as Ray tasks (`grasp_learning.ray_jobs`, the layer the ablation
+study uses: --workers at a time on this machine, or on the cluster of --address / RAY_ADDRESS),
+and Ctrl-C or SIGTERM cancels the running ones. Each finished job appends its trials' records to
 <out>/trials.jsonl; a rerun of the same command skips the jobs already stored. <out>/run.json
 holds the command, the model, objects, indices, seeds' rule, git commit, machine and machine
 probe of every session, and the wall time. `grasp_report` writes docs/results.md from them.
@@ -22,10 +23,8 @@ probe of every session, and the wall time. `grasp_report` writes docs/results.md
 from __future__ import annotations
 
 import argparse
-import concurrent.futures as cf
 import dataclasses
 import json
-import multiprocessing as mp
 import os
 import platform
 import shlex
@@ -33,7 +32,6 @@ import signal
 import subprocess
 import sys
 import time
-from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -173,7 +171,7 @@ def job_key(row: str, noise: bool, test: str, obj: str) -> str:
 
 @dataclass
 class Context:
-    """Everything a job needs, picklable (ships to pool workers or Ray tasks as it is)."""
+    """Everything a job needs, picklable (ships to Ray tasks as it is)."""
 
     model: str  # exported learned policy directory
     env_config: dict  # EnvConfig.to_dict(): the model's training env
@@ -354,23 +352,28 @@ class Progress:
             print(file=sys.stderr)
 
 
-def run_jobs(jobs: list[Job], ctx: Context, workers: int, on_done) -> None:
-    """Run jobs on `workers` processes (1: in this process); on_done(job, records) as each
-    finishes, in this process, so storage has a single writer."""
-    if workers <= 1:
+def run_jobs(
+    jobs: list[Job], ctx: Context, workers: int, on_done, address: str | None = None
+) -> None:
+    """Run jobs as Ray tasks of one CPU each (`grasp_learning.ray_jobs`: `workers` at a time on
+    a local instance, or the cluster at `address` / RAY_ADDRESS); with one worker and no
+    cluster, in this process. on_done(job, records) as each finishes, in this process, so
+    storage has a single writer."""
+    if workers <= 1 and not (address or os.environ.get("RAY_ADDRESS")):
         for j in jobs:
             on_done(j, run_job(j, ctx, nthread=ctx.env_config.get("nthread", 1)))
         return
-    pool = cf.ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn"))
-    try:
-        # each job ships with its own object only (a mesh spec is a few hundred kB)
-        futs = {pool.submit(run_job, j, _only(ctx, j.obj), 1): j for j in jobs}
-        for f in cf.as_completed(futs):
-            on_done(futs[f], f.result())
-    except BaseException:
-        pool.shutdown(wait=False, cancel_futures=True)
-        raise
-    pool.shutdown()
+    from grasp_learning import ray_jobs
+    from grasp_learning.table import run_job as job_fn  # by module name, also under -m
+
+    # each job ships with its own object only (a mesh spec is a few hundred kB)
+    ray_jobs.run_tasks(
+        job_fn,
+        [(j, (j, _only(ctx, j.obj), 1)) for j in jobs],
+        on_done,
+        address=address,
+        num_cpus=workers,
+    )
 
 
 def stack_trials_to_run(
@@ -486,7 +489,15 @@ def parser() -> argparse.ArgumentParser:
         help="CI size: 1 trial per cell on the first 2 objects (unless --trials is given)",
     )
     ap.add_argument(
-        "--workers", type=int, default=min(2, os.cpu_count() or 1), help="processes (default: 2)"
+        "--workers",
+        type=int,
+        default=min(2, os.cpu_count() or 1),
+        help="jobs at once on this machine's local Ray instance (default: 2; 1: in this process)",
+    )
+    ap.add_argument(
+        "--address",
+        default=None,
+        help="a Ray cluster to run the jobs on (default: $RAY_ADDRESS, else this machine)",
     )
     ap.add_argument(
         "--probe-repeats", type=int, help="machine probe blocks (default 15, --quick 3)"
@@ -576,7 +587,7 @@ def main(argv: list[str] | None = None) -> int:
     stack_todo = stack_trials_to_run(records, specs, indices[: args.stack_trials], rows)
     print(
         f"grasp_table: {len(all_jobs)} jobs x {len(indices)} trials; {len(all_jobs) - len(todo)} "
-        f"stored in {out}, {len(todo)} to run on {args.workers} process(es); "
+        f"stored in {out}, {len(todo)} to run, {args.workers} at a time; "
         f"{len(stack_todo)} stack trials to run",
         file=sys.stderr,
     )
@@ -616,7 +627,7 @@ def main(argv: list[str] | None = None) -> int:
 
     signal.signal(signal.SIGTERM, stop)
     try:
-        run_jobs(todo, ctx, args.workers, on_done)
+        run_jobs(todo, ctx, args.workers, on_done, args.address)
         if stack_todo:
 
             def on_stack(rec: dict) -> None:
@@ -634,7 +645,7 @@ def main(argv: list[str] | None = None) -> int:
             if domain is None:
                 domain = int(os.environ.get("ROS_DOMAIN_ID", "0") or 0)
             run_stack_rows(stack_todo, ctx, cfg, domain, on_stack)
-    except (KeyboardInterrupt, BrokenProcessPool):  # Ctrl-C reaches the workers too
+    except KeyboardInterrupt:  # Ctrl-C or SIGTERM: the jobs still running are cancelled
         bar.close()
         print(f"grasp_table: stopped; rerun the same command to resume ({out})", file=sys.stderr)
         return 130
