@@ -14,7 +14,8 @@ in --out (JSON):
 
 - stalls: the longest wall-clock gap between two /grasp/contact_state messages (one per
   control period) outside resets, lift tests and restarts, and the number of such gaps longer
-  than the lockstep wait (0.5 s: the simulator re-publishes, i.e. a cloud went unanswered);
+  than the watchdog period (time_rule.WATCHDOG_S), each with how far sim time moved across it,
+  when the command answering the frame before it came, and the soak's last action before it;
 - recoveries: per restart, the wall time from the restart to the first control period the
   restarted node takes part in (lockstep: a period runs only when its cloud is answered), and
   the periods of simulated time from there until three consecutive periods ran (the bound is
@@ -28,6 +29,7 @@ in --out (JSON):
 from __future__ import annotations
 
 import argparse
+import bisect
 import json
 import math
 import sys
@@ -80,6 +82,7 @@ class Watch:
         self.contacts: list[tuple[float, int]] = []  # (wall, stamp ns)
         self.commands: dict[int, float] = {}
         self.quiet: list[list[float]] = []  # [start, end] wall windows excluded from stalls
+        self.events: list[tuple[float, str]] = []  # (wall, what the soak did): gaps' context
         n = client.node
         n.create_subscription(String, services.CONTACT_STATE, self._on_contact, qos.WATCH_QOS)
         n.create_subscription(JointState, contract.COMMAND, self._on_cmd, qos.WATCH_QOS)
@@ -102,6 +105,15 @@ class Watch:
                 for k in sorted(self.commands)[:100_000]:
                     del self.commands[k]
 
+    def mark(self, what: str) -> None:
+        with self.lock:
+            self.events.append((time.monotonic(), what))
+
+    def _before(self, t: float) -> tuple[str | None, float | None]:
+        """The soak's last action before wall time t, and how long before."""
+        i = bisect.bisect_right([w for w, _ in self.events], t) - 1
+        return (None, None) if i < 0 else (self.events[i][1], t - self.events[i][0])
+
     def begin_quiet(self) -> None:
         with self.lock:
             self.quiet.append([time.monotonic(), math.inf])
@@ -113,9 +125,9 @@ class Watch:
     def stalls(self, t0: float | None = None, keep: int = 50) -> dict:
         """The gaps between contact states outside the quiet windows; each one over the
         watchdog period (the first `keep`) with what tells its cause apart: how far sim time
-        moved across it (0: the simulator re-published an unanswered frame) and how long the
+        moved across it (0: the simulator re-published an unanswered frame), how long the
         command answering the frame before it took to come (None: it never came, a lost
-        frame or a lost command)."""
+        frame or a lost command), and the soak's last action before it and how long before."""
         with self.lock:
             walls = np.array([w for w, _ in self.contacts])
             stamps = np.array([s for _, s in self.contacts])
@@ -131,12 +143,15 @@ class Watch:
         over = []
         for i in np.flatnonzero(ok & (b - a > STALL_S))[:keep]:
             answered = commands.get(int(stamps[i]))
+            last, ago = self._before(float(a[i]))
             over.append(
                 {
                     "at_s": float(a[i] - (t0 if t0 is not None else walls[0])),
                     "gap_s": float(b[i] - a[i]),
                     "sim_advance_s": float((stamps[i + 1] - stamps[i]) / 1e9),
                     "command_after_s": None if answered is None else float(answered - a[i]),
+                    "after": last,
+                    "after_s": ago,
                 }
             )
         return {
@@ -266,6 +281,7 @@ def main(argv: list[str] | None = None) -> int:
             watch.begin_quiet()
             info = client.reset(object=obj, seed=k, timeout=300.0)
             watch.end_quiet()
+            watch.mark(f"reset {obj}")
             ep = info["episode"]
             for until in (1.5, 2.5):
                 c = client.wait_for(lambda d, e=ep, u=until: d["episode"] == e and d["t"] >= u, 120)
@@ -273,7 +289,9 @@ def main(argv: list[str] | None = None) -> int:
                     raise RuntimeError(f"episode {ep} ({obj}) does not advance to {until} s")
                 if until == 1.5:
                     client.disturb(kind="push", vector=[0.0, 0.6, 0.0], frame="palm")
+                    watch.mark("push")
                     inject_bad(client, pubs, watch.contacts[-1][1])
+                    watch.mark("bad input")
             k += 1
             summary["cycles"] = k
             if k % args.restart_every == 0:  # mid-episode, while the stack is driving the hand
@@ -295,6 +313,7 @@ def main(argv: list[str] | None = None) -> int:
                 with watch.lock:
                     t_first = watch.contacts[n_contacts][0]
                 watch.end_quiet()
+                watch.mark(f"restarted {exe}")
                 recoveries.append(
                     {
                         "node": exe,
@@ -307,6 +326,7 @@ def main(argv: list[str] | None = None) -> int:
             watch.begin_quiet()
             res = client.lift_test(test="shake" if k % 3 == 2 else "lift", seed=k)
             watch.end_quiet()
+            watch.mark("lift test")
             print(
                 f"[soak] {time.monotonic() - t_start:7.1f} s cycle {k}: {obj} "
                 f"{'held' if res['success'] else res['reason']}",
