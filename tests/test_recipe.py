@@ -160,3 +160,60 @@ def test_the_recipe_itself_trains_and_exports(tmp_path):
     assert card["config"]["env"]["objects"] == list(recipe.env.objects)
     assert card["training_eval"]["steps"] == one_rollout
     LearnedPolicy(dst)
+
+
+@pytest.mark.slow
+def test_the_demonstration_stage_runs_once_at_its_step_on_the_runs_actor(tmp_path, monkeypatch):
+    """`demo_at`: at the first rollout from that env step on, DAgger with the scripted back-off
+    refits the run's own actor (its layers change, the critic does not), once: a resumed run
+    past it does not run it again, and its record is in the checkpoint's state."""
+    from grasp_learning import train as train_mod
+    from grasp_learning.export import actor_layers
+
+    cfg = TrainConfig.from_file(SMOKE)  # rollouts start at 0 and 64
+    cfg.probe_repeats = 0
+    cfg.demo_at = 50
+    cfg.demo = {"n_envs": 2, "steps_per_round": 12, "rounds": 2, "epochs": 1, "backoff_steps": 2}
+    cfg.demo["p_close_fingers"] = 1.0
+    seen: list[tuple[int, bool, bool]] = []
+    real = train_mod.run_demo_stage
+
+    def spy(model, venv, *args):
+        def weights(part):
+            return [p.detach().clone() for p in part.parameters()]
+
+        actor = [w for layer in actor_layers(model).values() for w in weights(layer)]
+        critic = weights(model.policy.value_net)
+        out = real(model, venv, *args)
+        actor2 = [w for layer in actor_layers(model).values() for w in weights(layer)]
+        changed = any(not (a == b).all() for a, b in zip(actor, actor2, strict=True))
+        kept = all(
+            (a == b).all() for a, b in zip(critic, weights(model.policy.value_net), strict=True)
+        )
+        seen.append((model.num_timesteps, changed, kept))
+        return out
+
+    monkeypatch.setattr(train_mod, "run_demo_stage", spy)
+    run = tmp_path / "run"
+    out = train(cfg, run)
+    assert seen == [(64, True, True)]
+    demo = out["state"]["demo"]
+    assert demo["steps"] == 64 and [r["round"] for r in demo["rounds"]] == [0, 1]
+    assert all(r["demo_samples"] > 0 for r in demo["rounds"])
+    cfg.total_timesteps = 256
+    out = train(cfg, run, resume=True)
+    assert len(seen) == 1 and out["state"]["demo"]["steps"] == 64
+
+
+def test_bad_demonstration_settings_name_the_field(tmp_path):
+    for patch, words in (
+        ({"demo": {"backof_steps": 2}}, "unknown fields"),
+        ({"demo": {"rounds": 0}}, "rounds"),
+        ({"demo_at": -1}, "demo_at"),
+    ):
+        d = json.loads(SMOKE.read_text())
+        d.update(patch)
+        p = tmp_path / "bad.json"
+        p.write_text(json.dumps(d))
+        with pytest.raises(SystemExit, match=f"bad.json.*{words}"):
+            TrainConfig.from_file(p)

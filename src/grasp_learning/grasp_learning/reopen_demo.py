@@ -17,11 +17,12 @@ module teaches it to the network by DAgger (Ross et al., 2011) with a composite 
   weighted least squares on its unclipped mean, the demonstrated steps weighted to a fixed share
   of the loss, the rest anchoring the network to the original policy's behaviour.
 
-The result is one network, as before: no scripted layer runs at deployment. A PPO fine-tune
-(`grasp_train --resume --init-actor <out>`) can follow.
+The result is one network, as before: no scripted layer runs at deployment. In a training run
+the stage is part of the recipe (`TrainConfig.demo_at`: at that env step `grasp_train` runs it
+on the run's own actor and goes on with PPO); on an exported policy it runs by hand:
 
     python -m grasp_learning.reopen_demo --model models/ppo_grasp \\
-        --config configs/ppo_f3cap.json --out runs/reopen_demo/model
+        --config configs/grasp.json --out runs/reopen_demo/model
 """
 
 from __future__ import annotations
@@ -69,6 +70,19 @@ class DemoConfig:
     """share of the loss carried by the demonstrated (backing-off) steps"""
     seed: int = 1
     """seed of the environments and of the minibatch order"""
+
+    def validate(self) -> None:
+        for name in ("backoff_steps", "n_envs", "steps_per_round", "rounds", "epochs"):
+            v = getattr(self, name)
+            if not isinstance(v, int) or isinstance(v, bool) or v < 1:
+                raise ValueError(f"{name} must be a positive integer, not {v!r}")
+        if not 0.0 < self.demo_share < 1.0:
+            raise ValueError(f"demo_share must lie in (0, 1), not {self.demo_share!r}")
+        for name in ("p_close_fingers", "p_carried", "p_push"):
+            if not 0.0 <= getattr(self, name) <= 1.0:
+                raise ValueError(f"{name} must lie in [0, 1], not {getattr(self, name)!r}")
+        if not self.learning_rate > 0 or self.batch_size < 1:
+            raise ValueError("learning_rate must be positive and batch_size >= 1")
 
 
 def backoff_action(n: int) -> np.ndarray:
@@ -274,8 +288,10 @@ def main(argv: list[str] | None = None) -> int:
         ap.error(f"--model {args.model}: {e}")
     env_cfg = TrainConfig.from_file(args.config).env if args.config else load_env_config(None, card)
     dc = DemoConfig(**{k: getattr(args, k) for k in DemoConfig.__dataclass_fields__})
-    if dc.backoff_steps < 1 or dc.rounds < 1 or dc.n_envs < 1 or not 0 < dc.demo_share < 1:
-        ap.error("--backoff-steps, --rounds and --n-envs must be >= 1, --demo-share in (0, 1)")
+    try:
+        dc.validate()
+    except ValueError as e:
+        ap.error(str(e))
     out = run(args.model, env_cfg, args.out, dc)
     print(f"wrote {args.out} ({out['wall_s'] / 60:.1f} min)")
     return 0

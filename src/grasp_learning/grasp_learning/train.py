@@ -38,6 +38,7 @@ import torch
 
 from grasp_learning.config import EnvConfig, default_config
 from grasp_learning.schedule import Schedule
+from grasp_learning.schedule import apply_env_values as schedule_env
 
 ACTIVATIONS = {"tanh": torch.nn.Tanh, "relu": torch.nn.ReLU}
 
@@ -98,6 +99,12 @@ class TrainConfig:
     select_tolerance: float = 0.0
     """evaluations whose lift is within this of the best lift so far count as tied; among
     tied ones the highest close-fingers recovery (then the latest) is best/"""
+    demo_at: int = 0
+    """env step at which the back-off demonstration stage runs, once (0: never): DAgger
+    (`grasp_learning.reopen_demo`) whose expert backs the wrist off at close-fingers starts, a
+    scripted move, and is this run's own policy of that moment everywhere else"""
+    demo: dict = field(default_factory=dict)
+    """that stage's settings by `reopen_demo.DemoConfig` field (its defaults; seed: the run's)"""
     torch_threads: int = 2
     """threads of the PPO update"""
     schedule: dict = field(default_factory=dict)
@@ -138,6 +145,9 @@ class TrainConfig:
             raise ValueError(f"activation must be one of {sorted(ACTIVATIONS)}")
         if not self.hidden or any(not isinstance(h, int) or h < 1 for h in self.hidden):
             raise ValueError(f"hidden must be a list of positive layer sizes, not {self.hidden!r}")
+        if not isinstance(self.demo_at, int) or isinstance(self.demo_at, bool) or self.demo_at < 0:
+            raise ValueError(f"demo_at must be an env step >= 0, not {self.demo_at!r}")
+        demo_config(self)
         Schedule(self.schedule)
         self.env.validate()
 
@@ -222,6 +232,38 @@ def make_venv(cfg: TrainConfig):
 
 
 # ----------------------------------------------------------------------------- checkpoints
+def demo_config(cfg: TrainConfig):
+    """The demonstration stage's `reopen_demo.DemoConfig` (its seed the run's unless set);
+    a field it lacks or a value it refuses names itself."""
+    from grasp_learning.reopen_demo import DemoConfig
+
+    known = {f.name for f in dataclasses.fields(DemoConfig)}
+    bad = sorted(set(cfg.demo) - known)
+    if bad:
+        raise ValueError(f"demo: unknown fields {bad}; known: {sorted(known)}")
+    dc = DemoConfig(**{"seed": cfg.seed, **cfg.demo})
+    dc.validate()
+    return dc
+
+
+def run_demo_stage(model, venv, cfg: TrainConfig, env_cfg: EnvConfig, card: dict, log) -> dict:
+    """The back-off demonstration stage on the model's actor, in place: its policy exported as
+    it is now, DAgger-fitted (`reopen_demo.run`, environments of `env_cfg`), loaded back (the
+    critic, log std and observation statistics stay). Returns the stage's summary."""
+    import tempfile
+
+    from grasp_learning import reopen_demo
+    from grasp_learning.export import export_policy, load_actor
+
+    with tempfile.TemporaryDirectory() as tmp:
+        before, after = Path(tmp) / "before", Path(tmp) / "after"
+        export_policy(model, venv.obs_rms.mean, venv.obs_rms.var, before, card)
+        out = reopen_demo.run(before, env_cfg, after, demo_config(cfg), log=log)
+        load_actor(model, venv, after)
+    out.pop("from", None)  # a temporary directory
+    return out
+
+
 def save_checkpoint(path: Path, model, venv, state: dict) -> None:
     """Tensors and plain numbers only, so that loading needs no pickle (weights_only=True)."""
     ckpt = {
@@ -536,6 +578,16 @@ def train(
             n = self.model.num_timesteps
             self.used = {k: v for k, v in sched.values(n).items() if not k.startswith("env.")}
             self.used.update({f"env.{k}": v for k, v in apply_schedule().items()})
+            if cfg.demo_at and n >= cfg.demo_at and state.get("demo") is None:
+                # between an update and the next rollout, so the rollout is the new actor's
+                t = time.time()
+                env_cfg = dataclasses.replace(cfg.env, reward_scales=dict(cfg.env.reward_scales))
+                schedule_env(env_cfg, sched.env_values(n))
+                card = {**card_base, "total_steps": n, "git_commit": commit}
+                out = run_demo_stage(self.model, self.training_env, cfg, env_cfg, card, tqdm.write)
+                state["demo"] = {**out, "steps": int(n), "wall_s": time.time() - t}
+                tqdm.write(f"demonstration stage at {n} steps: {time.time() - t:.0f} s")
+                save_checkpoint(ckpt_path, self.model, self.training_env, state)
 
         def _on_step(self) -> bool:
             for info in self.locals["infos"]:
