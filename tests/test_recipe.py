@@ -60,6 +60,9 @@ def test_bad_recipe_values_name_the_file_and_the_field(tmp_path):
         ({"batch_size": 100}, "batch_size"),
         ({"n_envs": 5}, "multiple of n_workers"),
         ({"schedule": {"env.reward_scales.nope": [[0, 1.0]]}}, "unknown keys"),
+        ({"demo": {"backof_steps": 2}}, "unknown fields"),
+        ({"demo": {"rounds": 0}}, "rounds"),
+        ({"demo_at": -1}, "demo_at"),
     ):
         d = json.loads(SMOKE.read_text())
         d.update(patch)
@@ -203,17 +206,3 @@ def test_the_demonstration_stage_runs_once_at_its_step_on_the_runs_actor(tmp_pat
     cfg.total_timesteps = 256
     out = train(cfg, run, resume=True)
     assert len(seen) == 1 and out["state"]["demo"]["steps"] == 64
-
-
-def test_bad_demonstration_settings_name_the_field(tmp_path):
-    for patch, words in (
-        ({"demo": {"backof_steps": 2}}, "unknown fields"),
-        ({"demo": {"rounds": 0}}, "rounds"),
-        ({"demo_at": -1}, "demo_at"),
-    ):
-        d = json.loads(SMOKE.read_text())
-        d.update(patch)
-        p = tmp_path / "bad.json"
-        p.write_text(json.dumps(d))
-        with pytest.raises(SystemExit, match=f"bad.json.*{words}"):
-            TrainConfig.from_file(p)
