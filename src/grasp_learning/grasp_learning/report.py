@@ -444,12 +444,12 @@ def headline(meta: dict, records: list[dict], link: str = "docs/results.md") -> 
                 pct(c.rate("lift")),
                 pct(c.rate("shake")),
                 recovery_text(c) if row.recovery else "-",
+                paper_text(row, False),
             ]
         )
-    lines = _md_table(
-        ["noise-free, unseen objects", "lift %", "shake %", "recovery s median / mean (recovered)"],
-        body,
-    )
+    head = ["noise-free, unseen objects", "lift %", "shake %"]
+    head += ["recovery s median / mean (recovered)", "paper: lift / shake / recovery s"]
+    lines = _md_table(head, body)
     return "\n".join(lines) + f"\n\nFull table, intervals, noise and figures: [{link}]({link}).\n"
 
 
