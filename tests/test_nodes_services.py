@@ -36,6 +36,12 @@ def test_reset_defaults_and_full_request() -> None:
     )
     assert (r.object, r.x, r.y, r.yaw, r.seed) == ("cube", 0.3, -0.05, 0.2, 7)
     assert r.velocity == [0.1, 0.0] and all(isinstance(v, float) for v in r.velocity)
+    assert r.armed_push() is None
+    armed = services.parse_reset({"push": [0.0, 1.25, 0.0]}).armed_push()
+    assert (armed.kind, armed.vector, armed.frame) == ("push", [0.0, 1.25, 0.0], "world")
+    assert armed.within == services.REACTIVE_DISTANCE
+    armed = services.parse_reset({"push": [1, 0, 0], "push_within": 0.05}).armed_push()
+    assert armed.within == 0.05
 
 
 def test_reset_ints_are_accepted_as_floats() -> None:
@@ -64,6 +70,9 @@ def test_reset_ints_are_accepted_as_floats() -> None:
         ({"object": ""}, ["object must not be empty"]),
         ({"object": "/no/such/mesh.stl"}, ["no such mesh file"]),
         ({"object": "/etc/hostname"}, ["must end in .stl, .obj"]),
+        ({"push_within": 0.02}, ["push_within needs push"]),
+        ({"push": [6.0, 0.0, 0.0]}, ["|push|", "exceeds 5"]),
+        ({"push": [1.0, 0.0]}, ["push must have 3 values"]),
     ],
 )
 def test_reset_refusals_name_the_argument(args: dict, words: list[str]) -> None:

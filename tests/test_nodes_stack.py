@@ -152,6 +152,10 @@ def test_lockstep_step_service_and_stats(stack) -> None:
         time.sleep(0.1)
     sim = client.stats["sim_node"]
     assert sim["periods"] > 0 and sim["dropped"] == {}, sim
+    # every node froze its start-up heap (nodekit.freeze_heap), and reports the collector's pauses
+    for node, st in client.stats.items():
+        if node in ("sim_node", "perception_node", "policy_node"):
+            assert st["gc_frozen"] > 10_000 and st["gc_max_ms"] >= 0.0, (node, st)
     assert client.stats["perception_node"]["observations"] > 0
     assert client.stats["policy_node"]["commands"] > 0
 
@@ -207,8 +211,8 @@ def test_a_trial_through_the_stack_is_the_offline_trial(stack, task) -> None:
     """grasp_learning.stack_trials: trial 0 of a task through the nodes starts where the
     offline trial starts, gets the offline trial's push at its trigger distance, runs its 8 s
     and its lift test; a lockstep simulator stops at the reset's interaction_s until the lift
-    test (or a reset). (Outcomes are not compared: the same stack trial has come out up to
-    1 cm apart in clearance between runs, not traced yet.)"""
+    test (or a reset). (Outcomes are not compared: the same stack trial still comes out
+    differently now and then between runs, see grasp_learning.stack_trials.)"""
     from grasp_learning import stack_trials, trial
     from grasp_learning.config import default_config
     from grasp_learning.evaluate import load_env_config

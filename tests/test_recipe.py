@@ -14,6 +14,7 @@ from pathlib import Path
 
 import pytest
 
+from grasp_learning.reopen_demo import Stopped
 from grasp_learning.schedule import Schedule
 from grasp_learning.train import TrainConfig, main, train
 
@@ -181,13 +182,13 @@ def test_the_demonstration_stage_runs_once_at_its_step_on_the_runs_actor(tmp_pat
     seen: list[tuple[int, bool, bool]] = []
     real = train_mod.run_demo_stage
 
-    def spy(model, venv, *args):
+    def spy(model, venv, *args, **kw):
         def weights(part):
             return [p.detach().clone() for p in part.parameters()]
 
         actor = [w for layer in actor_layers(model).values() for w in weights(layer)]
         critic = weights(model.policy.value_net)
-        out = real(model, venv, *args)
+        out = real(model, venv, *args, **kw)
         actor2 = [w for layer in actor_layers(model).values() for w in weights(layer)]
         changed = any(not (a == b).all() for a, b in zip(actor, actor2, strict=True))
         kept = all(
@@ -206,3 +207,10 @@ def test_the_demonstration_stage_runs_once_at_its_step_on_the_runs_actor(tmp_pat
     cfg.total_timesteps = 256
     out = train(cfg, run, resume=True)
     assert len(seen) == 1 and out["state"]["demo"]["steps"] == 64
+    # a stop asked for during the stage (Ctrl-C) abandons it with the actor as it was
+    model, venv = out["model"], out["venv"]
+    before = [p.detach().clone() for p in model.policy.parameters()]
+    with pytest.raises(Stopped):
+        real(model, venv, cfg, cfg.env, {"total_steps": 256}, print, stop=lambda: True)
+    after = list(model.policy.parameters())
+    assert all((a == b).all() for a, b in zip(before, after, strict=True))

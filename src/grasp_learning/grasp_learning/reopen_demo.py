@@ -122,8 +122,23 @@ def _mean(actor: torch.nn.Module, policy, obs: np.ndarray) -> np.ndarray:
         return actor(x).numpy().astype(np.float64)
 
 
+class Stopped(Exception):
+    """A stop was asked for (Ctrl-C in a training run): the stage is abandoned, nothing saved."""
+
+
+def _check(stop) -> None:
+    if stop is not None and stop():
+        raise Stopped
+
+
 def collect(
-    env, policy, learner, dc: DemoConfig, use_expert: bool, rng: np.random.Generator | None = None
+    env,
+    policy,
+    learner,
+    dc: DemoConfig,
+    use_expert: bool,
+    rng: np.random.Generator | None = None,
+    stop=None,
 ):
     """One round: (obs, expert label, demonstrated?) for every interaction step of `env`'s
     rollouts, executing the expert (`use_expert`) or the learner (clipped, as deployed)."""
@@ -134,6 +149,7 @@ def collect(
     obs = env.reset()
     armed = np.zeros(env.n_envs, bool)  # a push is still due in this episode
     for _ in range(dc.steps_per_round):
+        _check(stop)
         steps = env.steps.copy()
         kinds = np.array([s.kind for s in env.starts])
         fresh = steps == 0
@@ -153,7 +169,7 @@ def collect(
     return np.concatenate(xs), np.concatenate(ys), np.concatenate(demo)
 
 
-def fit(learner, policy, x, y, demo, dc: DemoConfig, rng: np.random.Generator) -> float:
+def fit(learner, policy, x, y, demo, dc: DemoConfig, rng: np.random.Generator, stop=None) -> float:
     """Weighted least squares of the learner's mean on the labels; returns the last epoch's
     loss. Demonstrated steps carry `demo_share` of the weight, the others the rest."""
     n_demo = max(int(demo.sum()), 1)
@@ -166,6 +182,7 @@ def fit(learner, policy, x, y, demo, dc: DemoConfig, rng: np.random.Generator) -
     learner.train()
     loss_sum = 0.0
     for _ in range(dc.epochs):
+        _check(stop)
         order = rng.permutation(len(x))
         loss_sum, count = 0.0, 0
         for i in range(0, len(order), dc.batch_size):
@@ -206,7 +223,9 @@ def save(learner, policy, model_dir: Path, out: Path, card_extra: dict) -> Path:
     return out
 
 
-def run(model_dir: Path, env_cfg, out: Path, dc: DemoConfig, log=print) -> dict:
+def run(model_dir: Path, env_cfg, out: Path, dc: DemoConfig, log=print, stop=None) -> dict:
+    """DAgger from the policy in model_dir, written to out; `stop()` true at a check (each
+    collection step and fitting epoch) raises `Stopped`."""
     from grasp_learning.env import GraspVecEnv
     from grasp_learning.export import git_commit
     from grasp_policy_node.policy import LearnedPolicy
@@ -222,10 +241,10 @@ def run(model_dir: Path, env_cfg, out: Path, dc: DemoConfig, log=print) -> dict:
     data: list[tuple] = []
     history = []
     for r in range(dc.rounds):
-        x, y, demo = collect(env, policy, learner, dc, use_expert=(r == 0), rng=rng)
+        x, y, demo = collect(env, policy, learner, dc, use_expert=(r == 0), rng=rng, stop=stop)
         data.append((x, y, demo))
         xa, ya, da = (np.concatenate(p) for p in zip(*data, strict=True))
-        loss = fit(learner, policy, xa, ya, da, dc, rng)
+        loss = fit(learner, policy, xa, ya, da, dc, rng, stop=stop)
         # how far the learner is from its labels on the demonstrated steps (normalised units)
         gap = (
             float(np.abs(_mean(learner, policy, xa[da]).clip(-1, 1) - ya[da]).mean())

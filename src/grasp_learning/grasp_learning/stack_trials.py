@@ -3,12 +3,15 @@ interaction length) run by sim_node, perception_node and policy_node in lockstep
 the nodes give stand beside the offline ones (Table I's stack rows).
 
 Each trial: /grasp/reset at the trial's start (its pose from `trial.trial_start`) with the
-interaction ending after the offline episode's length, for the reactive task a push armed at
-the trial runner's trigger distance, then /grasp/lift_test. What differs from offline: the
-clouds travel as float32 (observations up to 1e-5 apart, tests/test_nodes_parity.py), which a
-policy in contact can amplify (the same stack trial of the scripted baseline has come out up to
-1 cm apart in clearance between runs: not traced yet), one simulation per trial, and a
-self-collision or ground contact does not end the interaction early.
+interaction ending after the offline episode's length and, for the reactive task, the push
+armed with it at the trial runner's trigger distance (so no lockstep period runs before it is
+armed), then /grasp/lift_test. What differs from offline: the clouds travel as float32
+(observations up to 1e-5 apart, tests/test_nodes_parity.py), which a policy in contact can
+amplify, one simulation per trial, and a self-collision or ground contact does not end the
+interaction early. Not yet reproducible run to run: the same trial repeated in one stack mostly
+gives the same record, but now and then (about 1 in 3 first trials after another task or a
+start-up) its approach runs a control period late or its clearance differs by micrometres;
+not traced (the push race and a first frame overtaking its episode's info are ruled out).
 The nodes' own answers (secured grasp, recovery time, reopening contacts) come from the same
 tracker as the trial runner's (`grasp_sim_node.episode`).
 """
@@ -67,14 +70,15 @@ def run_stack_trial(
         yaw=float(start.obj_yaw),
         seed=seed,
         interaction_s=cfg.episode_seconds,
+        # armed with the reset, so no lockstep period runs before it (a push armed by a later
+        # /grasp/disturb raced the uncapped simulation: it could fire late, once the hand
+        # was already within the distance)
+        **(
+            {}
+            if push is None
+            else {"push": [float(v) for v in push], "push_within": services.REACTIVE_DISTANCE}
+        ),
     )
-    if push is not None:
-        client.disturb(
-            kind="push",
-            vector=[float(v) for v in push],
-            frame="world",
-            within=services.REACTIVE_DISTANCE,
-        )
     end = cfg.max_steps * cfg.control_dt - 1e-9
     done = client.wait_for(
         lambda c: c.get("episode") == info["episode"] and c["t"] >= end, timeout, alive

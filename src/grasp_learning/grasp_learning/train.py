@@ -37,6 +37,7 @@ import numpy as np
 import torch
 
 from grasp_learning.config import EnvConfig, default_config
+from grasp_learning.reopen_demo import Stopped
 from grasp_learning.schedule import Schedule
 from grasp_learning.schedule import apply_env_values as schedule_env
 
@@ -232,38 +233,6 @@ def make_venv(cfg: TrainConfig):
 
 
 # ----------------------------------------------------------------------------- checkpoints
-def demo_config(cfg: TrainConfig):
-    """The demonstration stage's `reopen_demo.DemoConfig` (its seed the run's unless set);
-    a field it lacks or a value it refuses names itself."""
-    from grasp_learning.reopen_demo import DemoConfig
-
-    known = {f.name for f in dataclasses.fields(DemoConfig)}
-    bad = sorted(set(cfg.demo) - known)
-    if bad:
-        raise ValueError(f"demo: unknown fields {bad}; known: {sorted(known)}")
-    dc = DemoConfig(**{"seed": cfg.seed, **cfg.demo})
-    dc.validate()
-    return dc
-
-
-def run_demo_stage(model, venv, cfg: TrainConfig, env_cfg: EnvConfig, card: dict, log) -> dict:
-    """The back-off demonstration stage on the model's actor, in place: its policy exported as
-    it is now, DAgger-fitted (`reopen_demo.run`, environments of `env_cfg`), loaded back (the
-    critic, log std and observation statistics stay). Returns the stage's summary."""
-    import tempfile
-
-    from grasp_learning import reopen_demo
-    from grasp_learning.export import export_policy, load_actor
-
-    with tempfile.TemporaryDirectory() as tmp:
-        before, after = Path(tmp) / "before", Path(tmp) / "after"
-        export_policy(model, venv.obs_rms.mean, venv.obs_rms.var, before, card)
-        out = reopen_demo.run(before, env_cfg, after, demo_config(cfg), log=log)
-        load_actor(model, venv, after)
-    out.pop("from", None)  # a temporary directory
-    return out
-
-
 def save_checkpoint(path: Path, model, venv, state: dict) -> None:
     """Tensors and plain numbers only, so that loading needs no pickle (weights_only=True)."""
     ckpt = {
@@ -398,6 +367,42 @@ def replaces_best(ev: dict, best: dict | None, max_lift: float, tolerance: float
         return tied
     rec = ev.get("close_fingers_recovered") or 0.0
     return tied and rec >= (best.get("close_fingers_recovered") or 0.0) - 1e-9
+
+
+# ---------------------------------------------------------------- the demonstration stage
+def demo_config(cfg: TrainConfig):
+    """The demonstration stage's `reopen_demo.DemoConfig` (its seed the run's unless set);
+    a field it lacks or a value it refuses names itself."""
+    from grasp_learning.reopen_demo import DemoConfig
+
+    known = {f.name for f in dataclasses.fields(DemoConfig)}
+    bad = sorted(set(cfg.demo) - known)
+    if bad:
+        raise ValueError(f"demo: unknown fields {bad}; known: {sorted(known)}")
+    dc = DemoConfig(**{"seed": cfg.seed, **cfg.demo})
+    dc.validate()
+    return dc
+
+
+def run_demo_stage(
+    model, venv, cfg: TrainConfig, env_cfg: EnvConfig, card: dict, log, stop=None
+) -> dict:
+    """The back-off demonstration stage on the model's actor, in place: its policy exported as
+    it is now, DAgger-fitted (`reopen_demo.run`, environments of `env_cfg`), loaded back (the
+    critic, log std and observation statistics stay). Returns the stage's summary; a `stop()`
+    during it raises `reopen_demo.Stopped` with the actor unchanged."""
+    import tempfile
+
+    from grasp_learning import reopen_demo
+    from grasp_learning.export import export_policy, load_actor
+
+    with tempfile.TemporaryDirectory() as tmp:
+        before, after = Path(tmp) / "before", Path(tmp) / "after"
+        export_policy(model, venv.obs_rms.mean, venv.obs_rms.var, before, card)
+        out = reopen_demo.run(before, env_cfg, after, demo_config(cfg), log=log, stop=stop)
+        load_actor(model, venv, after)
+    out.pop("from", None)  # a temporary directory
+    return out
 
 
 # ----------------------------------------------------------------------------- the loop
@@ -584,7 +589,19 @@ def train(
                 env_cfg = dataclasses.replace(cfg.env, reward_scales=dict(cfg.env.reward_scales))
                 schedule_env(env_cfg, sched.env_values(n))
                 card = {**card_base, "total_steps": n, "git_commit": commit}
-                out = run_demo_stage(self.model, self.training_env, cfg, env_cfg, card, tqdm.write)
+                try:
+                    out = run_demo_stage(
+                        self.model,
+                        self.training_env,
+                        cfg,
+                        env_cfg,
+                        card,
+                        tqdm.write,
+                        stop=lambda: stop["now"],
+                    )
+                except Stopped:  # Ctrl-C: the run stops at its next step, the stage reruns
+                    tqdm.write(f"demonstration stage at {n} steps: stopped, not applied")
+                    return
                 state["demo"] = {**out, "steps": int(n), "wall_s": time.time() - t}
                 tqdm.write(f"demonstration stage at {n} steps: {time.time() - t:.0f} s")
                 save_checkpoint(ckpt_path, self.model, self.training_env, state)

@@ -9,7 +9,9 @@ The time rule itself (what a stamp ahead of or behind the clock means) is `time_
 from __future__ import annotations
 
 import difflib
+import gc
 import sys
+import time
 from collections.abc import Callable, Mapping
 from typing import Any
 
@@ -135,6 +137,46 @@ def descriptor(
     return d
 
 
+class GcWatch:
+    """Python's cyclic garbage collector, timed: a full collection of a node's heap (rclpy,
+    MuJoCo, torch: about 200,000 tracked objects) stops every thread for 90-280 ms, longer than
+    a watchdog period. `run` freezes what exists once the node is up (`gc.freeze`: those
+    objects are never scanned again, refcounting still frees them), so a collection scans only
+    what came later; the pauses are reported on ~/stats."""
+
+    def __init__(self) -> None:
+        self.collections, self.max_ms, self.total_ms = 0, 0.0, 0.0
+        self._t: float | None = None
+        gc.callbacks.append(self._on_gc)
+
+    def _on_gc(self, phase: str, info: dict) -> None:
+        if phase == "start":
+            self._t = time.perf_counter()
+        elif self._t is not None:
+            ms = (time.perf_counter() - self._t) * 1e3
+            self.collections += 1
+            self.total_ms += ms
+            self.max_ms = max(self.max_ms, ms)
+            self._t = None
+
+    def as_dict(self) -> dict:
+        return {
+            "gc_collections": self.collections,
+            "gc_max_ms": round(self.max_ms, 2),
+            "gc_total_ms": round(self.total_ms, 1),
+            "gc_frozen": gc.get_freeze_count(),
+        }
+
+
+GC = GcWatch()
+
+
+def freeze_heap() -> None:
+    """Collect once, then move every object alive to the collector's permanent generation."""
+    gc.collect()
+    gc.freeze()
+
+
 class Stats:
     """A node's ~/stats (std_msgs/String JSON of its counters) and its /diagnostics status, every
     `period_s` of wall time (a steady clock: they report while sim time stands still), and one
@@ -165,6 +207,7 @@ class Stats:
         from grasp_msgs_py import services
 
         doc, degraded, values = self.report()
+        doc = {**doc, **GC.as_dict()}
         self.pub.publish(String(data=services.to_json(doc)))
         total = self.drops.total()
         self.diagnostics.publish(doc["state"], degraded, values, total)
@@ -199,6 +242,7 @@ def run(
     rc = 0
     try:
         node = make()
+        freeze_heap()  # the node is up: what exists now lives as long as it does
         rclpy.spin(node, executor=None if executor is None else executor())
     except (KeyboardInterrupt, ExternalShutdownException):
         pass

@@ -242,6 +242,27 @@ RESET_ARGS: tuple[Arg, ...] = (
         1.0 / contract.POLICY_RATE_HZ,
         3600.0,
     ),
+    Arg(
+        "push",
+        "vector",
+        "arm a push (m/s, world frame) with the episode, as /grasp/disturb kind=push with "
+        "within does, but atomically: in lockstep no period runs before it is armed",
+        None,
+        None,
+        lengths=(3,),
+        norm_max=MAX_PUSH,
+    ),
+    Arg(
+        "push_within",
+        "float",
+        "with push: it fires at the end of the first control period with the hand's key points "
+        f"within this distance (m) of the object (default: the reactive task's "
+        f"{REACTIVE_DISTANCE:g})",
+        None,
+        None,
+        0.0,
+        MAX_WITHIN,
+    ),
 )
 
 
@@ -256,9 +277,18 @@ class ResetRequest:
     velocity: list[float] | None = None
     initial_state: str = NORMAL
     interaction_s: float | None = None
+    push: list[float] | None = None
+    push_within: float | None = None
 
     def as_dict(self) -> dict:
         return asdict(self)
+
+    def armed_push(self) -> DisturbRequest | None:
+        """The push armed with the episode (None without one)."""
+        if self.push is None:
+            return None
+        within = REACTIVE_DISTANCE if self.push_within is None else self.push_within
+        return DisturbRequest("push", vector=list(self.push), frame="world", within=within)
 
 
 def looks_like_path(name: str) -> bool:
@@ -288,6 +318,8 @@ def parse_reset(args: Mapping[str, Any]) -> ResetRequest:
             raise RequestError(f"initial_state={req.initial_state} needs motion={STATIC}")
     if req.motion == STATIC and req.velocity is not None:
         raise RequestError(f"velocity needs motion={SLIDE} or motion={CARRIED}")
+    if req.push_within is not None and req.push is None:
+        raise RequestError("push_within needs push (the push it arms)")
     return req
 
 

@@ -48,10 +48,12 @@ simulator then advances no further (/grasp/step is refused) and a free-running o
 hand, until /grasp/lift_test or the next /grasp/reset.
 
 Sim time stays monotonic across resets (a new episode starts one control period after the end
-of the last); the lift test runs atomically (as fast as possible) and its end state is then
-published at its end time. After the lift test the episode is finished: commands are ignored
-(the hand holds) until the next /grasp/reset, and a lockstep simulator awaits no command (it
-re-publishes nothing; /grasp/step still advances it).
+of the last), and a reset's first frame goes out once every object-info reader has acknowledged
+the new episode (or after INFO_ACK_WAIT_S, counted as object_info_unacked). The lift test runs
+atomically (as fast as possible) and its end state is then published at its end time. After the
+lift test the episode is finished: commands are ignored (the hand holds) until the next
+/grasp/reset, and a lockstep simulator awaits no command (it re-publishes nothing; /grasp/step
+still advances it).
 """
 
 from __future__ import annotations
@@ -70,6 +72,7 @@ import rclpy
 from rcl_interfaces.msg import SetParametersResult
 from rcl_interfaces.srv import SetParameters
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
+from rclpy.duration import Duration
 from rclpy.executors import MultiThreadedExecutor
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock as ClockMsg
@@ -84,6 +87,10 @@ from grasp_sim_node import episode, lift, placement
 from grasp_sim_node.sim import GraspSim
 
 NS = 1_000_000_000
+# A reset waits this long (wall) for every object-info reader to acknowledge the new episode
+# before its first frame goes out: a frame that overtook the info would be perceived with the
+# last episode's object and filters, and the stack would part ways with the offline episode.
+INFO_ACK_WAIT_S = 0.5
 
 
 def _yaw_quat(yaw: float) -> np.ndarray:
@@ -267,6 +274,7 @@ class SimNode(Node):
             "hold_commands": 0,
             "commands_out_of_order": 0,
             "lockstep_republish": 0,
+            "object_info_unacked": 0,
             "overruns": 0,
             "sims_built": 0,
             "sims_evicted": 0,
@@ -811,8 +819,11 @@ class SimNode(Node):
             "seed": seed,
             "filter_start": filter_start.tolist(),
             "interaction_s": req.interaction_s,
+            "push": req.push,
+            "push_within": None if req.push is None else req.armed_push().within,
         }
         self.ep = episode.Episode(sim, index, start, info)
+        self.ep.armed = req.armed_push()  # before any period runs (lockstep or not)
         # the interaction's length on the control-period grid (lockstep stops exactly there)
         self.ep_length_ns = (
             None
@@ -826,6 +837,8 @@ class SimNode(Node):
         self._finger_targets = None
         self._periods = 0
         self.pub_object_info.publish(String(data=services.to_json(info)))
+        if not self.pub_object_info.wait_for_all_acked(Duration(seconds=INFO_ACK_WAIT_S)):
+            self.counts["object_info_unacked"] += 1  # a reader gone or stalled: go on
         self._publish_tick()
         self._update_contacts(track=False)
         self._publish_clouds()
