@@ -141,8 +141,13 @@ class Watch:
             ok &= (b < q0) | (a > q1)
         gaps = (b - a)[ok]
         over = []
+        keys = np.array(sorted(commands), dtype=np.int64)
         for i in np.flatnonzero(ok & (b - a > STALL_S))[:keep]:
-            answered = commands.get(int(stamps[i]))
+            # the contact state's stamp is a float of seconds: the command's exact stamp is
+            # the nearest one within a microsecond
+            j = int(np.searchsorted(keys, stamps[i]))
+            near = [k for k in keys[max(j - 1, 0) : j + 1] if abs(int(k) - int(stamps[i])) < 1000]
+            answered = commands.get(int(near[0])) if near else None
             last, ago = self._before(float(a[i]))
             over.append(
                 {
