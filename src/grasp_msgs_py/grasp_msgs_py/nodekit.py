@@ -147,7 +147,10 @@ class GcWatch:
     def __init__(self) -> None:
         self.collections, self.max_ms, self.total_ms = 0, 0.0, 0.0
         self._t: float | None = None
-        gc.callbacks.append(self._on_gc)
+
+    def start(self) -> None:
+        if self._on_gc not in gc.callbacks:
+            gc.callbacks.append(self._on_gc)
 
     def _on_gc(self, phase: str, info: dict) -> None:
         if phase == "start":
@@ -172,9 +175,11 @@ GC = GcWatch()
 
 
 def freeze_heap() -> None:
-    """Collect once, then move every object alive to the collector's permanent generation."""
+    """Collect once, then move every object alive to the collector's permanent generation;
+    from now on the collector's pauses are timed (`GC`)."""
     gc.collect()
     gc.freeze()
+    GC.start()
 
 
 class Stats:

@@ -14,7 +14,7 @@ clock and its jump callbacks). The full statement is docs/ros_interface.md, "The
 - The clock jumping back (a restarted simulator) starts a new timeline: everything remembered by
   stamp is forgotten, and what comes next is judged against the new clock.
 - A new episode's latched object info reaches every partner before the episode's first frame
-  (the simulator waits for the readers' acknowledgements, bounded).
+  (a lockstep simulator waits for the readers' acknowledgements, bounded).
 - A partner that disappears is waited for no longer than one watchdog period of simulated time
   (the simulator then holds the wrist); one that comes back gets the latched topics again
   (object info, observation layout) and is followed from its first message.

@@ -48,12 +48,12 @@ simulator then advances no further (/grasp/step is refused) and a free-running o
 hand, until /grasp/lift_test or the next /grasp/reset.
 
 Sim time stays monotonic across resets (a new episode starts one control period after the end
-of the last), and a reset's first frame goes out once every object-info reader has acknowledged
-the new episode (or after INFO_ACK_WAIT_S, counted as object_info_unacked). The lift test runs
-atomically (as fast as possible) and its end state is then published at its end time. After the
-lift test the episode is finished: commands are ignored (the hand holds) until the next
-/grasp/reset, and a lockstep simulator awaits no command (it re-publishes nothing; /grasp/step
-still advances it).
+of the last), and in lockstep a reset's first frame goes out once every object-info reader has
+acknowledged the new episode (or after INFO_ACK_WAIT_S, counted as object_info_unacked). The
+lift test runs atomically (as fast as possible) and its end state is then published at its end
+time. After the lift test the episode is finished: commands are ignored (the hand holds) until
+the next /grasp/reset, and a lockstep simulator awaits no command (it re-publishes nothing;
+/grasp/step still advances it).
 """
 
 from __future__ import annotations
@@ -808,6 +808,7 @@ class SimNode(Node):
                 self.get_logger().info(
                     f"the reset discards the armed push {self.ep.armed.as_dict()}"
                 )
+        armed = req.armed_push()
         info = {
             "episode": index,
             "reset_stamp": self.t_ns / NS,
@@ -820,10 +821,10 @@ class SimNode(Node):
             "filter_start": filter_start.tolist(),
             "interaction_s": req.interaction_s,
             "push": req.push,
-            "push_within": None if req.push is None else req.armed_push().within,
+            "push_within": None if armed is None else armed.within,
         }
         self.ep = episode.Episode(sim, index, start, info)
-        self.ep.armed = req.armed_push()  # before any period runs (lockstep or not)
+        self.ep.armed = armed  # before any period runs (lockstep or not)
         # the interaction's length on the control-period grid (lockstep stops exactly there)
         self.ep_length_ns = (
             None
@@ -837,7 +838,10 @@ class SimNode(Node):
         self._finger_targets = None
         self._periods = 0
         self.pub_object_info.publish(String(data=services.to_json(info)))
-        if not self.pub_object_info.wait_for_all_acked(Duration(seconds=INFO_ACK_WAIT_S)):
+        # lockstep only: a free-running clock must not stand still for a reader that is gone
+        if self.lockstep and not self.pub_object_info.wait_for_all_acked(
+            Duration(seconds=INFO_ACK_WAIT_S)
+        ):
             self.counts["object_info_unacked"] += 1  # a reader gone or stalled: go on
         self._publish_tick()
         self._update_contacts(track=False)
