@@ -4,9 +4,9 @@ or on a cluster.
 
 Without an address (and no RAY_ADDRESS) a local Ray instance starts with `num_cpus` CPUs and
 stops when the jobs end; with one, the jobs go to that cluster (whose nodes hold this checkout
-at the same path). Ctrl-C or SIGTERM in the driver cancels the jobs still queued or running
-(force: their processes are killed) and shuts Ray down, so nothing is left running; what the
-jobs stored before stays, and the command resumes from it.
+at the same path). Ctrl-C or SIGTERM in the driver shuts Ray down (a cluster's jobs still
+queued or running are cancelled first, their processes killed), so nothing is left running;
+what the jobs stored before stays, and the command resumes from it.
 """
 
 from __future__ import annotations
@@ -54,6 +54,7 @@ def run_tasks(
     A task that raises goes to on_error(key, exc) (raised here without one). Ctrl-C: the
     remaining tasks are cancelled, Ray stops, and KeyboardInterrupt propagates."""
     ray = init_ray(address, num_cpus)
+    local = not (address or os.environ.get("RAY_ADDRESS"))
     refs: dict = {}
     try:
         task = ray.remote(num_cpus=cpus_per_task, max_retries=max_retries)(fn)
@@ -70,8 +71,11 @@ def run_tasks(
                 continue
             on_result(key, res)
     except BaseException:
-        for ref in refs:
-            ray.cancel(ref, force=True)
+        # a local instance's shutdown ends its workers; cancelling them first raced their own
+        # end on Ctrl-C (which reaches them too) and aborted the driver inside Ray
+        if not local:
+            for ref in refs:
+                ray.cancel(ref, force=True)
         raise
     finally:
         ray.shutdown()
