@@ -16,6 +16,9 @@ in --out (JSON):
   control period) outside resets, lift tests and restarts, and the number of such gaps longer
   than the watchdog period (time_rule.WATCHDOG_S), each with how far sim time moved across it,
   when the command answering the frame before it came, and the soak's last action before it;
+- slow periods: the same bound measured by the simulator itself (~/stats `slow_recent`, each
+  lockstep period's own work and its wait for the answering command, on the system-wide
+  monotonic clock), outside the same windows: an observer's own pause is not the stack's;
 - recoveries: per restart, the wall time from the restart to the first control period the
   restarted node takes part in (lockstep: a period runs only when its cloud is answered), and
   the periods of simulated time from there until three consecutive periods ran (the bound is
@@ -83,8 +86,15 @@ class Watch:
         self.commands: dict[int, float] = {}
         self.quiet: list[list[float]] = []  # [start, end] wall windows excluded from stalls
         self.events: list[tuple[float, str]] = []  # (wall, what the soak did): gaps' context
+        self.slow: dict[tuple, dict] = {}  # the simulator's own slow periods, by (wall, sim_s)
+        self.sim_totals: dict[int, dict] = {}  # per simulator process: its last timing counters
         n = client.node
         n.create_subscription(String, services.CONTACT_STATE, self._on_contact, qos.WATCH_QOS)
+        self.gc: dict[tuple, dict] = {}  # every node's long collector pauses, by (node, wall)
+        for exe in NODES:
+            n.create_subscription(
+                String, f"/{exe}/stats", lambda m, e=exe: self._on_stats(e, m), qos.STATE_QOS
+            )
         n.create_subscription(JointState, contract.COMMAND, self._on_cmd, qos.WATCH_QOS)
 
     def _on_contact(self, msg) -> None:
@@ -93,6 +103,58 @@ class Watch:
             self.contacts.append((time.monotonic(), stamp))
             if len(self.contacts) > 200_000:
                 del self.contacts[:100_000]
+
+    def _on_stats(self, node: str, msg) -> None:
+        doc = json.loads(msg.data)
+        with self.lock:
+            for p in doc.get("gc_slow_recent", []):
+                self.gc.setdefault((node, p["wall"]), {"node": node, **p})
+            if node != "sim_node":
+                return
+            for p in doc.get("slow_recent", []):
+                self.slow.setdefault((p["wall"], p["sim_s"]), p)
+            keys = ("periods_timed", "slow_periods", "slow_periods_waiting")
+            self.sim_totals[doc.get("pid", 0)] = {k: doc.get(k) for k in keys} | {
+                k: v for k, v in doc.items() if k.endswith("_wall_max_ms")
+            }
+
+    def slow_periods(self, t0: float, keep: int = 50) -> dict:
+        """The simulator's own periods over the watchdog period, outside the quiet windows
+        (the first `keep` with the soak's last action before them)."""
+        with self.lock:
+            slow = sorted(self.slow.values(), key=lambda p: p["wall"])
+            quiet = [tuple(q) for q in self.quiet]
+            totals = list(self.sim_totals.values())
+            pauses = sorted(self.gc.values(), key=lambda p: p["wall"])
+
+        def end(p: dict) -> float:
+            return p["wall"] + (p["work_ms"] + p["wait_ms"]) / 1e3
+
+        out = [p for p in slow if not any(p["wall"] <= q1 and end(p) >= q0 for q0, q1 in quiet)]
+
+        def during(p: dict) -> list[str]:  # the collector pauses inside the period
+            return [
+                f"{g['node']} {g['ms']:g} ms (gen {g['gen']})"
+                for g in pauses
+                if p["wall"] <= g["wall"] + g["ms"] / 1e3 and g["wall"] <= end(p)
+            ]
+
+        listed = []
+        for p in out[:keep]:
+            last, ago = self._before(p["wall"])
+            listed.append(
+                {**p, "at_s": p["wall"] - t0, "after": last, "after_s": ago, "gc": during(p)}
+            )
+        return {
+            "slow_periods": len(out),
+            "slow_waiting": sum(p["wait_ms"] > p["work_ms"] for p in out),
+            "max_period_s": max((p["wait_ms"] + p["work_ms"] for p in out), default=0.0) / 1e3,
+            "in_quiet_windows": len(slow) - len(out),
+            "with_gc_pause": sum(bool(during(p)) for p in out),
+            "gc_pauses_over_20ms": len(pauses),
+            "per_simulator": totals,
+            "listed": listed,
+        }
 
     def _on_cmd(self, msg) -> None:
         from grasp_msgs_py import contract
@@ -345,6 +407,7 @@ def main(argv: list[str] | None = None) -> int:
         stop.set()
         summary["wall_s"] = time.monotonic() - t_start
         summary["stalls"] = watch.stalls(t_start) if "watch" in locals() else None
+        summary["sim_slow"] = watch.slow_periods(t_start) if "watch" in locals() else None
         summary["recoveries"] = recoveries
         summary["max_recovery_periods"] = max((r["periods"] for r in recoveries), default=None)
         summary["stats"] = dict(client.stats)
@@ -383,6 +446,7 @@ def main(argv: list[str] | None = None) -> int:
                     "wall_s",
                     "cycles",
                     "stalls",
+                    "sim_slow",
                     "max_recovery_periods",
                     "rss",
                     "errors",

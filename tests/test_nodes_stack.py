@@ -152,10 +152,19 @@ def test_lockstep_step_service_and_stats(stack) -> None:
         time.sleep(0.1)
     sim = client.stats["sim_node"]
     assert sim["periods"] > 0 and sim["dropped"] == {}, sim
+    # the simulator times its own lockstep periods (work, then the wait for the answer)
+    assert 0 < sim["periods_timed"] <= sim["periods"], sim
+    assert sim["period_wall_max_ms"] >= max(sim["work_wall_max_ms"], sim["wait_wall_max_ms"]) > 0
+    assert sim["slow_periods"] == sum(1 for _ in sim["slow_recent"]) or sim["slow_periods"] > 50
+    for p in sim["slow_recent"]:
+        assert p["work_ms"] + p["wait_ms"] > 200.0, p  # command_timeout_s 0.2 in stack.yaml
     # every node froze its start-up heap (nodekit.freeze_heap), and reports the collector's pauses
     for node, st in client.stats.items():
         if node in ("sim_node", "perception_node", "policy_node"):
             assert st["gc_frozen"] > 10_000 and st["gc_max_ms"] >= 0.0, (node, st)
+    # each report names its process (a restarted node is a new pid)
+    pids = {st["pid"] for n, st in client.stats.items() if n.endswith("_node")}
+    assert pids == {c.proc.pid for c in children}, (pids, [c.proc.pid for c in children])
     assert client.stats["perception_node"]["observations"] > 0
     assert client.stats["policy_node"]["commands"] > 0
 

@@ -10,8 +10,10 @@ from __future__ import annotations
 
 import difflib
 import gc
+import os
 import sys
 import time
+from collections import deque
 from collections.abc import Callable, Mapping
 from typing import Any
 
@@ -142,11 +144,16 @@ class GcWatch:
     MuJoCo, torch: about 200,000 tracked objects) stops every thread for 90-280 ms, longer than
     a watchdog period. `run` freezes what exists once the node is up (`gc.freeze`: those
     objects are never scanned again, refcounting still frees them), so a collection scans only
-    what came later; the pauses are reported on ~/stats."""
+    what came later; the pauses are reported on ~/stats, the recent long ones (over `slow_ms`)
+    with their start on the system-wide monotonic clock, so that a stall seen elsewhere can be
+    laid beside them."""
 
-    def __init__(self) -> None:
+    def __init__(self, slow_ms: float = 20.0, keep: int = 20) -> None:
         self.collections, self.max_ms, self.total_ms = 0, 0.0, 0.0
+        self.slow_ms = slow_ms
+        self.recent: deque[dict] = deque(maxlen=keep)
         self._t: float | None = None
+        self._wall = 0.0
 
     def start(self) -> None:
         if self._on_gc not in gc.callbacks:
@@ -154,12 +161,15 @@ class GcWatch:
 
     def _on_gc(self, phase: str, info: dict) -> None:
         if phase == "start":
-            self._t = time.perf_counter()
+            self._t, self._wall = time.perf_counter(), time.monotonic()
         elif self._t is not None:
             ms = (time.perf_counter() - self._t) * 1e3
             self.collections += 1
             self.total_ms += ms
             self.max_ms = max(self.max_ms, ms)
+            if ms > self.slow_ms:
+                gen = info.get("generation")
+                self.recent.append({"wall": round(self._wall, 4), "ms": round(ms, 1), "gen": gen})
             self._t = None
 
     def as_dict(self) -> dict:
@@ -168,6 +178,7 @@ class GcWatch:
             "gc_max_ms": round(self.max_ms, 2),
             "gc_total_ms": round(self.total_ms, 1),
             "gc_frozen": gc.get_freeze_count(),
+            "gc_slow_recent": list(self.recent),
         }
 
 
@@ -212,7 +223,7 @@ class Stats:
         from grasp_msgs_py import services
 
         doc, degraded, values = self.report()
-        doc = {**doc, **GC.as_dict()}
+        doc = {**doc, **GC.as_dict(), "pid": os.getpid()}  # a restarted node: a new pid
         self.pub.publish(String(data=services.to_json(doc)))
         total = self.drops.total()
         self.diagnostics.publish(doc["state"], degraded, values, total)

@@ -84,6 +84,7 @@ from grasp_msgs_py import actions, contract, hand, nodekit, qos, services, time_
 from grasp_msgs_py import convert as cv
 from grasp_msgs_py.nodekit import descriptor, relative
 from grasp_sim_node import episode, lift, placement
+from grasp_sim_node.period_timing import PeriodTiming
 from grasp_sim_node.sim import GraspSim
 
 NS = 1_000_000_000
@@ -236,6 +237,8 @@ class SimNode(Node):
         self.lockstep_wait = float(g("lockstep_wait_s"))
         self._timeout_param = float(g("command_timeout_s"))
         self.command_timeout_ns = int(self._timeout_param * NS)  # set by _build_timing
+        # lockstep: a period slower in wall time than the watchdog period in sim time stalls
+        self.timing = PeriodTiming(self._timeout_param)
         self.cache_size = max(1, int(g("sim_cache_size")))
         self.full_frame = bool(g("full_frame_clouds"))
         self.base_seed = int(g("seed"))
@@ -387,6 +390,7 @@ class SimNode(Node):
                 f"period: using {eff:g} s"
             )
         self.command_timeout_ns = int(round(eff * NS))
+        self.timing.bound_s = eff
 
     def _on_set_parameters(self, params) -> SetParametersResult:
         for prm in params:
@@ -478,6 +482,9 @@ class SimNode(Node):
                 if self.lockstep and not self._wait_for_trigger():
                     return
                 episode = self.ep.index
+                if self.lockstep:
+                    timed = self.on_command and not self.ep.finished
+                    self.timing.begin(time.monotonic(), episode if timed else None, self._ep_s())
                 self._begin_period()
             if self.lockstep:
                 wall_next = max(wall_next, time.monotonic())
@@ -610,6 +617,7 @@ class SimNode(Node):
         if self._periods % self.cloud_every == 0:
             self._publish_clouds()
         self._steps_done += 1
+        self.timing.end(time.monotonic())
         self._cond.notify_all()
 
     # ------------------------------------------------------------------ publishing
@@ -697,8 +705,16 @@ class SimNode(Node):
             "dropped": dict(self.drops.counts),
             "refused": dict(self.refused),
         }
+        with self._cond:  # the loop thread writes it
+            timing = self.timing.as_dict()
+        recent = timing.pop("slow_recent")
+        doc.update(timing, slow_recent=recent)
         degraded = self._state.startswith(("waiting", "stale"))
-        return doc, degraded, {k: v for k, v in doc.items() if k not in ("node", "state")}
+        return (
+            doc,
+            degraded,
+            {k: v for k, v in doc.items() if k not in ("node", "state", "slow_recent")},
+        )
 
     # ------------------------------------------------------------------ command input
     def _on_command(self, msg: JointState) -> None:
