@@ -72,11 +72,18 @@ def make_policy(
     if kind not in POLICIES:
         raise PolicyStartError(f"parameter policy={kind!r}: expected one of {', '.join(POLICIES)}")
     if kind == "learned":
+        import torch
+
         from grasp_policy_node.policy import PolicyLoadError, action_mismatches, load_policy
 
+        # one observation per period: a single thread skips the pool's wake-up latency
+        torch.set_num_threads(1)
         try:
             try:
                 pol = load_policy(model_dir)
+                # one inference now: what torch builds lazily on the first call is then part
+                # of the start-up heap that nodekit.run freezes, not scanned by every collection
+                pol(np.zeros((1, obs_layout.SIZE)))
             except PolicyLoadError:
                 raise
             except Exception as e:  # noqa: BLE001 - any load failure: named, and fallback holds
@@ -90,10 +97,6 @@ def make_policy(
             desc = f"learned policy from {Path(model_dir).resolve()}"
             if card.get("total_steps") is not None:
                 desc += f" ({card['total_steps']} steps)"
-            import torch
-
-            # one observation per period: a single thread skips the pool's wake-up latency
-            torch.set_num_threads(1)
             return pol, desc
         except PolicyLoadError as e:
             if not fallback_scripted:
