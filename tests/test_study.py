@@ -46,6 +46,7 @@ def test_rows_derive_from_the_recipe_by_one_switch():
     assert _changes(base, study.derive(recipe, "no_key_states", 1, budget)) == {
         "env.p_close_fingers",
         "env.p_shallow_grasp",
+        *(["demo_at"] if recipe.get("demo_at") else []),  # its expert starts at close fingers
     }
     for r, term in study.R_TERMS.items():
         d = study.derive(recipe, f"no_{r}", 1, budget)
@@ -66,6 +67,7 @@ def test_rows_derive_from_the_recipe_by_one_switch():
     ]
     assert paper["env"]["action"]["f3_max"] > 2.4  # finger 3's full range
     assert paper["env"]["p_close_fingers"] == base["env"]["p_close_fingers"]
+    assert paper["env"]["p_push"] == 0.0 and paper["demo_at"] == 0  # static objects, reward only
     assert paper["learning_rate"] == base["learning_rate"] and paper["n_envs"] == base["n_envs"]
     # the plan: seed 1 of each row, seed 2 of the complete recipe; one directory each
     jobs = study.plan(recipe, Path("runs/study"), [r.name for r in study.ROWS], None, 1000, 10)

@@ -95,6 +95,7 @@ def _no_key_states(d: dict) -> None:
     for k in KEY_STATE_KEYS:
         d["env"][k] = 0.0
     _drop_schedule(d, [f"env.{k}" for k in KEY_STATE_KEYS])
+    d["demo_at"] = 0  # the demonstration stage starts its expert from close-fingers states
 
 
 def _no_term(term: str) -> Callable[[dict], None]:
@@ -116,6 +117,9 @@ def _paper_only(d: dict) -> None:
     d["env"]["lift_frozen"] = False
     d["env"]["objects"] = list(dict.fromkeys(base_name(n) for n in d["env"]["objects"]))
     d["env"]["action"]["f3_max"] = hand.PROX_RANGE[1]
+    d["env"]["p_push"] = 0.0  # the paper trains on static objects
+    _drop_schedule(d, ["env.p_push"])
+    d["demo_at"] = 0  # and learns recovery from the reward alone
 
 
 def _unchanged(d: dict) -> None:
@@ -140,7 +144,8 @@ ROWS: tuple[Row, ...] = (
     Row(
         "no_key_states",
         "No key initial states",
-        "p_close_fingers = p_shallow_grasp = 0 (and their schedule entries removed)",
+        "p_close_fingers = p_shallow_grasp = 0 (and their schedule entries removed), no "
+        "demonstration stage (its expert starts from close-fingers states)",
         _no_key_states,
         "no_key_states",
     ),
@@ -159,7 +164,8 @@ ROWS: tuple[Row, ...] = (
         "paper_only",
         "Paper reward and setup only",
         "the paper's reward weights (r5 0.3, every extra term 0), no lift phase, the four "
-        "training objects only, finger 3's full range",
+        "training objects only, finger 3's full range, no training pushes, no demonstration "
+        "stage",
         _paper_only,
         "complete",
     ),
@@ -905,7 +911,9 @@ def report(results: Path, out: Path, figures: Path | None = None, smooth: int = 
         "",
         "Stay on in every row (but `paper_only`): the shaping terms `approach`, `carried` and "
         "`outer_contact`, r5 at weight 1, the training lift phase, the size augmentation (nine "
-        "stretched copies), the finger-3 cap (1.4 rad). In every row, `paper_only` included: "
+        "stretched copies), the finger-3 cap (1.4 rad), the training pushes (`env.p_push`) and "
+        "(but `no_key_states`) the back-off demonstration stage (`demo_at`). In every row, "
+        "`paper_only` included: "
         "the trainer (128 envs, PPO settings, the learning-rate schedule, best/ selected on "
         "trials 0-9 and 100-104) and the simulator (rate-limited fingers); the key initial "
         "states at the recipe's probabilities (but `no_key_states`).",
