@@ -38,6 +38,31 @@ def init_ray(address: str | None, num_cpus: int):
     return ray
 
 
+WAIT_S = 0.2  # s between checks for a stop signal while the tasks run
+
+
+class _StopSignals:
+    """SIGINT and SIGTERM recorded (main thread only; elsewhere the process's own handlers
+    stand), `check()` raising KeyboardInterrupt once one came; `restore()` puts the handlers
+    back."""
+
+    def __init__(self) -> None:
+        self.event = threading.Event()
+        self._old: dict = {}
+        if threading.current_thread() is threading.main_thread():
+            for sig in (signal.SIGINT, signal.SIGTERM):
+                self._old[sig] = signal.signal(sig, lambda *_: self.event.set())
+
+    def check(self) -> None:
+        if self.event.is_set():
+            raise KeyboardInterrupt
+
+    def restore(self) -> None:
+        for sig, handler in self._old.items():
+            signal.signal(sig, handler)
+        self._old = {}
+
+
 def run_tasks(
     fn: Callable,
     payloads: Iterable[tuple[Any, tuple]],
@@ -51,16 +76,25 @@ def run_tasks(
 ) -> None:
     """Run fn(*args) for each (key, args) of `payloads` as a Ray task of `cpus_per_task` CPUs;
     on_result(key, result) in this process as each ends (one writer for what they store).
-    A task that raises goes to on_error(key, exc) (raised here without one). Ctrl-C: the
-    remaining tasks are cancelled, Ray stops, and KeyboardInterrupt propagates."""
+    A task that raises goes to on_error(key, exc) (raised here without one). Ctrl-C or
+    SIGTERM: the remaining tasks are cancelled, Ray stops, and KeyboardInterrupt propagates.
+
+    The signals are only recorded while Ray waits, and acted on between its waits: a
+    KeyboardInterrupt raised inside Ray's own code was lost there now and then (a Ctrl-C to the
+    process group during `ray.wait`, in 1 of about 10 runs under load, let the table run to
+    its end and exit 0)."""
     ray = init_ray(address, num_cpus)
     local = not (address or os.environ.get("RAY_ADDRESS"))
     refs: dict = {}
+    stop = _StopSignals()
     try:
         task = ray.remote(num_cpus=cpus_per_task, max_retries=max_retries)(fn)
         refs = {task.remote(*args): key for key, args in payloads}
         while refs:
-            ready, _ = ray.wait(list(refs), num_returns=1)
+            stop.check()
+            ready, _ = ray.wait(list(refs), num_returns=1, timeout=WAIT_S)
+            if not ready:
+                continue
             key = refs.pop(ready[0])
             try:
                 res = ray.get(ready[0])
@@ -78,4 +112,5 @@ def run_tasks(
                 ray.cancel(ref, force=True)
         raise
     finally:
+        stop.restore()
         ray.shutdown()
