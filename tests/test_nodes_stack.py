@@ -155,7 +155,7 @@ def test_lockstep_step_service_and_stats(stack) -> None:
     # the simulator times its own lockstep periods (work, then the wait for the answer)
     assert 0 < sim["periods_timed"] <= sim["periods"], sim
     assert sim["period_wall_max_ms"] >= max(sim["work_wall_max_ms"], sim["wait_wall_max_ms"]) > 0
-    assert sim["slow_periods"] == sum(1 for _ in sim["slow_recent"]) or sim["slow_periods"] > 50
+    assert len(sim["slow_recent"]) == min(sim["slow_periods"], 50), sim  # the last 50 kept
     for p in sim["slow_recent"]:
         assert p["work_ms"] + p["wait_ms"] > 200.0, p  # command_timeout_s 0.2 in stack.yaml
     # every node froze its start-up heap (nodekit.freeze_heap), and reports the collector's pauses

@@ -850,6 +850,7 @@ class SimNode(Node):
             * self.dt_ns
         )
         self.ep_start_ns = self.t_ns
+        self.timing.stop()  # the period a reset broke off is not timed
         self._cmd = None
         self._finger_targets = None
         self._periods = 0
