@@ -80,9 +80,9 @@ def run_tasks(
     SIGTERM: the remaining tasks are cancelled, Ray stops, and KeyboardInterrupt propagates.
 
     The signals are only recorded while Ray waits, and acted on between its waits: a
-    KeyboardInterrupt raised inside Ray's own code was lost there now and then (a Ctrl-C to the
-    process group during `ray.wait`, in 1 of about 10 runs under load, let the table run to
-    its end and exit 0)."""
+    KeyboardInterrupt raised inside Ray's own code can be lost there (a Ctrl-C to the process
+    group during `ray.wait`, in one test run on a loaded machine, let the table run to its end
+    and exit 0)."""
     ray = init_ray(address, num_cpus)
     local = not (address or os.environ.get("RAY_ADDRESS"))
     refs: dict = {}
