@@ -38,6 +38,7 @@ def test_observation_layout_and_spaces(specs):
         "r/object_speed",
         "r/secured_contact",
         "r/held_still",
+        "r/settled",
         "r/self_collision",
         "r/approach",
         "r/carried",

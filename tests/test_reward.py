@@ -157,6 +157,15 @@ def test_held_still_pays_a_secured_grip_by_how_still_the_object_is_in_the_hand()
     assert reward.reward_terms(x)["held_still"] == pytest.approx([1.0, np.exp(-1.0), 0.0])
 
 
+def test_settled_pays_a_secured_grip_on_an_object_at_rest_not_a_dragged_one():
+    x = inputs(
+        3,
+        secured_contacts=np.array([True, True, False]),
+        object_vel=np.array([[0.0, 0.0, 0.0], [0.03, 0.04, 0.0], [0.0, 0.0, 0.0]]),
+    )
+    assert reward.reward_terms(x)["settled"] == pytest.approx([1.0, np.exp(-1.0), 0.0])
+
+
 def test_total_uses_the_paper_weights_and_terms_switch_off():
     x = inputs(d=np.zeros((1, K)), object_vel=np.array([[1.0, 0.0, 0.0]]))
     t = reward.reward_terms(x)

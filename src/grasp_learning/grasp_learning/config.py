@@ -25,6 +25,7 @@ PAPER_REWARD_SCALES = {
 EXTRA_REWARD_SCALES = {
     "secured_contact": 0.0,  # 1 while inner contacts on >= 2 parts incl. finger 3 or palm
     "held_still": 0.0,  # secured contacts * exp(-object speed relative to the hand / 1 cm/s)
+    "settled": 0.0,  # secured contacts * exp(-object speed / 5 cm/s): no dragging what is held
     "self_collision": 0.0,  # -1 on the step that ends an episode by self-collision
     "approach": 0.0,  # exp(-mean_i d_i / 0.1 m): a reach signal that lasts from 30 cm away
     "carried": 0.0,  # in the training lift phase: exp(-lag / 1 cm) of the object behind the hand

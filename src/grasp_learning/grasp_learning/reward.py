@@ -26,6 +26,7 @@ from grasp_sim_node.grasp_state import SECURE_SPEED
 APPROACH_LENGTH = 0.1  # m, length scale of the extra approach term
 CARRY_MIN_RISE = 0.01  # m the hand must have risen before the carried term pays
 CARRY_LAG = 0.01  # m, length scale of the carried term's lag of the object behind the hand
+SETTLE_SPEED = 0.05  # m/s, speed scale of the settled term (the wrist's top speed is 0.35)
 
 TERMS = (
     "reach",
@@ -35,6 +36,7 @@ TERMS = (
     "object_speed",
     "secured_contact",
     "held_still",
+    "settled",
     "self_collision",
     "approach",
     "carried",
@@ -172,6 +174,10 @@ def reward_terms(x: RewardInputs) -> dict[str, np.ndarray]:
             if x.relative_speed is None
             else x.secured_contacts * np.exp(-x.relative_speed / SECURE_SPEED)
         ),
+        # extra: the secured contacts while the object rests on the ground (exp(-its speed /
+        # SETTLE_SPEED)): a held object dragged along slips in the hand and is never secured
+        "settled": x.secured_contacts
+        * np.exp(-np.linalg.norm(x.object_vel, axis=1) / SETTLE_SPEED),
         "self_collision": -x.self_collision.astype(float),
         # extra: a reach signal that does not fade with distance as r1's exp(-sum of 16 d) does
         "approach": np.where(seen, np.exp(-x.d.mean(1) / APPROACH_LENGTH), 0.0),
