@@ -19,6 +19,9 @@ in --out (JSON):
 - slow periods: the same bound measured by the simulator itself (~/stats `slow_recent`, each
   lockstep period's own work and its wait for the answering command, on the system-wide
   monotonic clock), outside the same windows: an observer's own pause is not the stack's;
+- with --trace-dir, the hops: each frame's way through the pipeline from the nodes' event
+  traces (`grasp_msgs_py.frame_trace.hops`), per hop p50 / p99 / max, the slow frames each
+  with the hop that took longest, and frames that an output left and the next node never took;
 - recoveries: per restart, the wall time from the restart to the first control period the
   restarted node takes part in (lockstep: a period runs only when its cloud is answered), and
   the periods of simulated time from there until three consecutive periods ran (the bound is
@@ -42,7 +45,7 @@ from pathlib import Path
 
 import numpy as np
 
-from grasp_msgs_py import time_rule
+from grasp_msgs_py import frame_trace, time_rule
 
 REPO = Path(__file__).resolve().parents[1]
 PARAMS = REPO / "src" / "grasp_bringup" / "config" / "stack.yaml"
@@ -288,6 +291,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--warmup-s", type=float, default=60.0, help="per process (wall s)")
     ap.add_argument("--min-life-s", type=float, default=240.0, help="for RSS growth (wall s)")
     ap.add_argument("--out", type=Path, default=None, help="JSON summary")
+    ap.add_argument(
+        "--trace-dir",
+        type=Path,
+        default=None,
+        help="the nodes' per-frame event traces go here; their per-hop latencies join the summary",
+    )
     args = ap.parse_args(argv)
 
     from grasp_bringup.processes import start_node, stop_children
@@ -303,6 +312,9 @@ def main(argv: list[str] | None = None) -> int:
         "perception_node": [],
         "policy_node": [f"policy:={args.policy}", "fallback_scripted:=true"],
     }
+    if args.trace_dir is not None:
+        for exe in overrides:
+            overrides[exe].append(f"trace_dir:={args.trace_dir.resolve()}")
 
     def start(exe: str):
         return start_node(exe, args.domain_id, PARAMS, overrides[exe], keep=100)
@@ -408,6 +420,7 @@ def main(argv: list[str] | None = None) -> int:
         summary["wall_s"] = time.monotonic() - t_start
         summary["stalls"] = watch.stalls(t_start) if "watch" in locals() else None
         summary["sim_slow"] = watch.slow_periods(t_start) if "watch" in locals() else None
+        summary["trace"] = None
         summary["recoveries"] = recoveries
         summary["max_recovery_periods"] = max((r["periods"] for r in recoveries), default=None)
         summary["stats"] = dict(client.stats)
@@ -434,6 +447,8 @@ def main(argv: list[str] | None = None) -> int:
         summary["errors"] = errors
         client.close()
         stop_children(list(children.values()), 5.0, print)
+        if args.trace_dir is not None:  # the nodes flush their traces as they exit
+            summary["trace"] = frame_trace.hops(args.trace_dir, STALL_S)
     text = json.dumps(summary, indent=1, default=str)
     if args.out:
         args.out.parent.mkdir(parents=True, exist_ok=True)
@@ -447,6 +462,7 @@ def main(argv: list[str] | None = None) -> int:
                     "cycles",
                     "stalls",
                     "sim_slow",
+                    "trace",
                     "max_recovery_periods",
                     "rss",
                     "errors",

@@ -23,7 +23,7 @@ from grasp_bringup.demo import DemoOptions, run_demo
 from grasp_bringup.launcher import EXIT_OK
 from grasp_bringup.processes import NODES, PARAMS_IN_TREE, start_node, stop_children
 from grasp_bringup.stack_client import StackClient
-from grasp_msgs_py import contract
+from grasp_msgs_py import contract, frame_trace
 
 REPO = Path(__file__).resolve().parents[1]
 PARAMS = REPO / PARAMS_IN_TREE
@@ -38,7 +38,7 @@ REACTIVE = DemoOptions()
 
 
 @pytest.fixture(scope="module", params=["scripted", "learned"])
-def stack(request):
+def stack(request, tmp_path_factory):
     policy = request.param
     if policy == "learned" and not (MODEL / "policy.json").is_file():
         pytest.skip(
@@ -48,11 +48,14 @@ def stack(request):
     domain = DOMAINS[policy]
     with pytest.MonkeyPatch.context() as mp:
         set_ros_domain(mp, domain)
+        trace = tmp_path_factory.mktemp(f"trace_{policy}")
         overrides = {
             "sim_node": ["real_time_factor:=0.0"],
             "perception_node": [],
             "policy_node": [f"policy:={policy}", f"model_dir:={MODEL}"],
         }
+        for ov in overrides.values():
+            ov.append(f"trace_dir:={trace}")  # every node's per-frame events (frame_trace)
         children = [start_node(exe, domain, PARAMS, ov, keep=None) for exe, ov in overrides.items()]
         client = StackClient(domain_id=domain, name=f"stack_test_{policy}")
 
@@ -62,7 +65,7 @@ def stack(request):
 
         try:
             client.wait_ready(90.0, alive)
-            yield client, children, alive, policy
+            yield client, children, alive, policy, trace
         finally:
             client.close()
             stop_children(children, 5.0, print)
@@ -76,7 +79,7 @@ def _log(children) -> str:
 
 @pytest.mark.slow
 def test_grasps_the_cube_and_lifts_it(stack) -> None:
-    client, children, alive, _ = stack
+    client, children, alive, *_ = stack
     # a placement both policies secure early (the learned one at 1.5 s). The earlier one (0.30,
     # 0.05, yaw 0.2) was borderline: on an AMD EPYC (AVX2) machine the same code that had passed
     # before left the learned policy's cube moving at 1.05 cm/s in the hand, just above the
@@ -117,7 +120,7 @@ def test_grasps_the_cube_and_lifts_it(stack) -> None:
 
 @pytest.mark.slow
 def test_push_mid_grasp_is_followed_by_a_secured_regrasp(stack) -> None:
-    client, children, alive, _ = stack
+    client, children, alive, *_ = stack
     lines: list[str] = []
     out = run_demo(client, REACTIVE, lines.append, alive)
     lift, push = out["lift"], out["push"]
@@ -131,7 +134,7 @@ def test_push_mid_grasp_is_followed_by_a_secured_regrasp(stack) -> None:
 
 @pytest.mark.slow
 def test_lockstep_step_service_and_stats(stack) -> None:
-    client, children, alive, _ = stack
+    client, children, alive, _, trace = stack
     # the stack runs on its own (lockstep on commands); /grasp/step adds a period on demand
     resp = client.call(contract.SRV_STEP)
     assert resp.success, resp.message
@@ -140,7 +143,7 @@ def test_lockstep_step_service_and_stats(stack) -> None:
     # report sent before the first period's work cannot fail the check on a slow machine
     def counted(s: dict) -> bool:
         return (
-            s.get("sim_node", {}).get("periods", 0) > 0
+            s.get("sim_node", {}).get("periods_timed", 0) > 0  # a start-up report has none
             and s.get("perception_node", {}).get("observations", 0) > 0
             and s.get("policy_node", {}).get("commands", 0) > 0
         )
@@ -167,12 +170,28 @@ def test_lockstep_step_service_and_stats(stack) -> None:
     assert pids == {c.proc.pid for c in children}, (pids, [c.proc.pid for c in children])
     assert client.stats["perception_node"]["observations"] > 0
     assert client.stats["policy_node"]["commands"] > 0
+    # each node traces its frames (trace_dir); joined, every hop of the pipeline is timed
+    deadline = time.monotonic() + 10 * frame_trace.FLUSH_S
+    while (
+        len(list(trace.glob("*.csv"))) < 3
+        or min(h["n"] for h in frame_trace.hops(trace, 0.2)["hops"].values()) == 0
+    ):
+        alive()
+        assert time.monotonic() < deadline, frame_trace.hops(trace, 0.2)
+        time.sleep(0.2)
+    hops = frame_trace.hops(trace, 0.2)
+    assert hops["files"] == 3 and hops["frames"] > 0, hops
+    assert {f.stem.rsplit("-", 1)[1] for f in trace.glob("*.csv")} == {
+        str(c.proc.pid) for c in children
+    }
+    for name, h in hops["hops"].items():
+        assert 0.0 <= h["p50_ms"] <= h["max_ms"], (name, h)
 
 
 @pytest.mark.slow
 def test_inject_disturbance_example(stack) -> None:
     """The console-script example calls /grasp/disturb; a refused request exits 1."""
-    client, children, alive, policy = stack
+    client, children, alive, policy, _ = stack
     exe = str(Path(sys.executable).parent / "inject_disturbance")
     env = contract.ros_env(DOMAINS[policy])
     out = subprocess.run(
@@ -228,7 +247,7 @@ def test_a_trial_through_the_stack_is_the_offline_trial(stack, task) -> None:
     from grasp_policy_node.policy import read_card
     from grasp_sim_node import objects
 
-    client, children, alive, policy = stack
+    client, children, alive, policy, _ = stack
     # the interaction's end: the lockstep simulator stops there (on the control-period grid)
     info = client.reset(object="cube", x=0.32, y=0.03, yaw=0.5, interaction_s=0.21)
     c = client.wait_for(lambda c: c["episode"] == info["episode"] and c["t"] >= 0.2, 60, alive)

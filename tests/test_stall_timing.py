@@ -75,3 +75,79 @@ def test_long_collector_pauses_are_kept_with_their_start() -> None:
     finally:
         gc.callbacks.remove(quiet._on_gc)
     assert quiet.as_dict()["gc_collections"] >= 1 and quiet.as_dict()["gc_slow_recent"] == []
+
+
+def _write(trace_dir, name: str, pid: int, rows: list[tuple[str, int, float]]) -> None:
+    """A node's trace file: (event, stamp in ms of sim time, wall ms)."""
+    lines = ["event,stamp_ns,mono_ns"] + [f"{e},{int(s * 1e6)},{int(t * 1e6)}" for e, s, t in rows]
+    (trace_dir / f"{name}-{pid}.csv").write_text("\n".join(lines) + "\n")
+
+
+def test_the_frame_trace_names_the_hop_a_slow_frame_waited_on(tmp_path) -> None:
+    from grasp_msgs_py import frame_trace as ft
+
+    # frame 40 ms: every hop a few ms; frame 80 ms: the command takes 300 ms to reach the sim
+    _write(
+        tmp_path,
+        "sim_node",
+        1,
+        [(ft.FRAME, 40, 1000), (ft.CMD_IN, 40, 1010), (ft.WAKE, 40, 1011)]
+        + [(ft.FRAME, 80, 1020), (ft.REPUBLISH, 80, 1120), (ft.FRAME, 80, 1120)]
+        + [(ft.CMD_IN, 80, 1327), (ft.WAKE, 80, 1328), (ft.FRAME, 120, 1330)],
+    )
+    _write(
+        tmp_path,
+        "perception_node",
+        2,
+        [("cloud0_in", 40, 1001), ("cloud1_in", 40, 1002), (ft.OBS_OUT, 40, 1005)]
+        + [("cloud1_in", 80, 1021), ("cloud0_in", 80, 1023), (ft.OBS_OUT, 80, 1025)]
+        + [("cloud0_in", 80, 1121), (ft.OBS_REPEAT, 80, 1121)]
+        + [("cloud0_in", 120, 1331)],  # frame 120's second cloud never came
+    )
+    (tmp_path / "perception_node-2.csv").open("a").write("obs_out,12")  # a line cut short
+    _write(
+        tmp_path,
+        "policy_node",
+        3,
+        [(ft.OBS_IN, 40, 1006), (ft.CMD_OUT, 40, 1008), (ft.OBS_IN, 80, 1026)]
+        + [(ft.CMD_OUT, 80, 1027), (ft.OBS_IN, 80, 1122), (ft.CMD_REPEAT, 80, 1122)],
+    )
+    h = ft.hops(tmp_path, slow_s=0.2)
+    assert h["files"] == 3 and h["frames"] == 3 and h["republished"] == 1
+    assert h["slow_frames"] == 1 and h["slow_by_worst_hop"] == {"policy_to_sim": 1}
+    (slow,) = h["slow_recent"]
+    assert slow["stamp_s"] == 0.08 and slow["round_ms"] == 308.0
+    assert slow["sim_to_perception"] == 3.0  # the later camera's cloud, its first delivery
+    assert slow["perception"] == 2.0 and slow["policy"] == 1.0 and slow["policy_to_sim"] == 300.0
+    assert h["hops"]["policy_to_sim"]["max_ms"] == 300.0 and h["hops"]["policy_to_sim"]["n"] == 2
+    assert h["hops"]["policy_to_sim"]["over_slow"] == 1
+    assert h["lost"] == {"cloud_pair": 1, "observation": 0, "command": 0}
+
+
+def test_a_restarted_simulator_is_joined_only_within_its_own_lifetime(tmp_path) -> None:
+    from grasp_msgs_py import frame_trace as ft
+
+    # both simulator processes published a frame stamped 40 ms; the policy answered each
+    _write(tmp_path, "sim_node", 1, [(ft.FRAME, 40, 1000), (ft.CMD_IN, 40, 1004)])
+    _write(tmp_path, "sim_node", 9, [(ft.FRAME, 40, 5000), (ft.CMD_IN, 40, 5400)])
+    _write(tmp_path, "policy_node", 3, [(ft.CMD_OUT, 40, 1003), (ft.CMD_OUT, 40, 5001)])
+    h = ft.hops(tmp_path, slow_s=0.2)
+    assert h["frames"] == 2
+    assert h["hops"]["policy_to_sim"]["n"] == 2 and h["hops"]["policy_to_sim"]["max_ms"] == 399.0
+
+
+def test_a_trace_is_off_without_a_directory_and_flushed_with_one(tmp_path) -> None:
+    import os
+
+    from grasp_msgs_py import frame_trace as ft
+
+    off = ft.Trace("", "sim_node")
+    off.mark(ft.FRAME, 1)
+    off.flush()
+    assert not off.on and off.path is None
+    on = ft.Trace(str(tmp_path / "t"), "policy_node")
+    on.mark(ft.OBS_IN, 40_000_000)
+    on.mark(ft.CMD_OUT, 40_000_000)
+    assert on.path == tmp_path / "t" / f"policy_node-{os.getpid()}.csv"
+    on.flush()
+    assert [e for e, _, _ in ft.read(on.path)] == [ft.OBS_IN, ft.CMD_OUT]

@@ -139,6 +139,22 @@ def descriptor(
     return d
 
 
+def frame_trace(node: Any) -> Any:
+    """Declare the node's `trace_dir` parameter and return its `frame_trace.Trace` (off when
+    the parameter is empty, the default)."""
+    from grasp_msgs_py.frame_trace import Trace
+
+    node.declare_parameter(
+        "trace_dir",
+        "",
+        descriptor(
+            "directory for a per-frame event trace (<node>-<pid>.csv, monotonic ns) that "
+            "grasp_msgs_py.frame_trace.hops joins into per-hop latencies; empty: off"
+        ),
+    )
+    return Trace(str(node.get_parameter("trace_dir").value), node.get_name())
+
+
 class GcWatch:
     """Python's cyclic garbage collector, timed: a full collection of a node's heap (rclpy,
     MuJoCo, torch: about 200,000 tracked objects) stops every thread for 90-280 ms, longer than

@@ -43,7 +43,7 @@ from sensor_msgs.msg import JointState, PointCloud2
 from std_msgs.msg import String
 from visualization_msgs.msg import MarkerArray
 
-from grasp_msgs_py import contract, hand, nodekit, obs_layout, qos, services, time_rule
+from grasp_msgs_py import contract, frame_trace, hand, nodekit, obs_layout, qos, services, time_rule
 from grasp_msgs_py import convert as cv
 from grasp_msgs_py.nodekit import descriptor, relative
 from grasp_perception_node.filters import DEFAULT_CUTOFFS
@@ -200,6 +200,7 @@ class PerceptionNode(Node):
             t[contract.JOINT_STATES],
         )
         self._jump = nodekit.on_clock_jump(self, self._on_clock_jump)
+        self.trace = nodekit.frame_trace(self)
         self.stats = nodekit.Stats(self, self.drops, float(g("stats_period_s")), self._stats)
         # the time rule's expiries (pairs waiting for a joint state, state ahead of the clock)
         self.create_timer(0.1, self._on_tick, clock=Clock(clock_type=ClockType.STEADY_TIME))
@@ -357,12 +358,14 @@ class PerceptionNode(Node):
             self.drops.drop("bad_cloud", f"dropped a cloud on {topic}: {e}")
             return
         ns = cv.stamp_to_ns(msg.header.stamp)
+        self.trace.mark(frame_trace.CLOUD_IN[cam], ns)
         now = nodekit.now_ns(self)
         why = self.timeline.check(ns, now)
         if why == time_rule.REPEATED and self.last_msg is not None:
             # a re-published frame: answer it again with the same observation
             if cam == 0:
                 self.counts["repeated"] += 1
+                self.trace.mark(frame_trace.OBS_REPEAT, ns)
                 self.pub_obs.publish(self.last_msg)
             return
         if why in (time_rule.FUTURE, time_rule.OLD):
@@ -484,6 +487,7 @@ class PerceptionNode(Node):
             del self.pending[old]
         stamp = cv.stamp_from_ns(ns)
         msg = cv.obs_to_msg(vec, stamp, obs_layout.VERSION)
+        self.trace.mark(frame_trace.OBS_OUT, ns)
         self.pub_obs.publish(msg)
         self.timeline.accept(ns)
         self.last_msg = msg

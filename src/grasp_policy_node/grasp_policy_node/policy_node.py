@@ -44,7 +44,16 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
-from grasp_msgs_py import actions, contract, nodekit, obs_layout, qos, services, time_rule
+from grasp_msgs_py import (
+    actions,
+    contract,
+    frame_trace,
+    nodekit,
+    obs_layout,
+    qos,
+    services,
+    time_rule,
+)
 from grasp_msgs_py import convert as cv
 from grasp_msgs_py.nodekit import descriptor, relative
 from grasp_policy_node.action_filter import DEFAULT_CUTOFF_HZ, ActionFilter, cutoff_for
@@ -258,6 +267,7 @@ class PolicyNode(Node):
         # a clock step of over 10 hold periods (and at least 1 s) is a jump, not a stall
         self.jump_ns = int(max(10.0 / float(g("hold_rate_hz")), 1.0) * 1e9)
         self.create_timer(1.0 / float(g("hold_rate_hz")), self._check_stale)  # ROS clock
+        self.trace = nodekit.frame_trace(self)
         self.stats = nodekit.Stats(self, self.drops, float(g("stats_period_s")), self._stats)
         nodekit.warn_undeclared(self)
         self.get_logger().info(f"running the {self.description}")
@@ -331,10 +341,12 @@ class PolicyNode(Node):
             )
             return
         ns = cv.stamp_to_ns(stamp)
+        self.trace.mark(frame_trace.OBS_IN, ns)
         now = nodekit.now_ns(self)
         why = self.timeline.check(ns, now)
         if why == time_rule.REPEATED and self.last_msg is not None:  # a repeated frame
             self.counts["repeated"] += 1
+            self.trace.mark(frame_trace.CMD_REPEAT, ns)
             self.last_obs_time = self.get_clock().now() if now is not None else None
             self.pub_cmd.publish(self.last_msg)
             return
@@ -369,6 +381,7 @@ class PolicyNode(Node):
         action = np.clip(self.filter(raw)[0], -1.0, 1.0)
         self.infer_ms.append((time.perf_counter() - t0) * 1e3)
         out = cv.command_to_msg(action, stamp)
+        self.trace.mark(frame_trace.CMD_OUT, ns)
         self.pub_cmd.publish(out)
         self.timeline.accept(ns)
         self.last_msg, self.last_action = out, action

@@ -80,7 +80,7 @@ from sensor_msgs.msg import CameraInfo, JointState, PointCloud2
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
-from grasp_msgs_py import actions, contract, hand, nodekit, qos, services, time_rule
+from grasp_msgs_py import actions, contract, frame_trace, hand, nodekit, qos, services, time_rule
 from grasp_msgs_py import convert as cv
 from grasp_msgs_py.nodekit import descriptor, relative
 from grasp_sim_node import episode, lift, placement
@@ -331,6 +331,7 @@ class SimNode(Node):
             self._srv_step,
             callback_group=MutuallyExclusiveCallbackGroup(),
         )
+        self.trace = nodekit.frame_trace(self)
         self.stats = nodekit.Stats(self, self.drops, float(g("stats_period_s")), self._stats)
         nodekit.warn_undeclared(self)
 
@@ -538,6 +539,7 @@ class SimNode(Node):
                 waited_since = time.monotonic()
                 continue
             if self.on_command and self._answered:
+                self.trace.mark(frame_trace.WAKE, self._last_cloud_ns)
                 return True
             remaining = self.lockstep_wait - (time.monotonic() - waited_since)
             if remaining <= 0.0:
@@ -558,6 +560,7 @@ class SimNode(Node):
                     # first delivery was lost (a reader's history overrun) gets it this way
                     if self.ep.info is not None:
                         self.pub_object_info.publish(String(data=services.to_json(self.ep.info)))
+                    self.trace.mark(frame_trace.REPUBLISH, self.t_ns)
                     self._publish_tick()
                     self._publish_clouds()
                 waited_since = time.monotonic()
@@ -636,6 +639,7 @@ class SimNode(Node):
     def _publish_clouds(self) -> None:
         sim, stamp = self.sim, cv.stamp_from_ns(self.t_ns)
         clouds = sim.cast(roi=not self.full_frame)
+        self.trace.mark(frame_trace.FRAME, self.t_ns)  # the clouds are cast: out they go
         for ci, cam in enumerate(sim.rig.cameras):
             sel = clouds.camera[0] == ci
             if self.full_frame:  # organised: all pixels in row-major order, NaN where no hit
@@ -730,6 +734,7 @@ class SimNode(Node):
             with self._cond:
                 self.counts["hold_commands"] += 1
             return
+        self.trace.mark(frame_trace.CMD_IN, ns)
         with self._cond:
             self.counts["commands"] += 1
             if ns < self.ep_start_ns:
