@@ -1,5 +1,6 @@
 """What tells a stall apart: the simulator's own timing of lockstep periods (work, then the wait
-for the answer) and every node's long collector pauses, both on the system-wide clock."""
+for the answer), every node's long collector pauses and the nodes' per-frame event traces joined
+into hops, all on the system-wide clock."""
 
 import gc
 import time
@@ -99,7 +100,8 @@ def test_the_frame_trace_names_the_hop_a_slow_frame_waited_on(tmp_path) -> None:
         tmp_path,
         "perception_node",
         2,
-        [("cloud0_in", 40, 1001), ("cloud1_in", 40, 1002), (ft.OBS_OUT, 40, 1005)]
+        [("cloud0_in", 40, 1001), (ft.JS_IN, 40, 1001), ("cloud1_in", 40, 1002)]
+        + [(ft.OBS_OUT, 40, 1005), (ft.JS_IN, 80, 1020.5)]
         + [("cloud1_in", 80, 1021), ("cloud0_in", 80, 1023), (ft.OBS_OUT, 80, 1025)]
         + [("cloud0_in", 80, 1121), (ft.OBS_REPEAT, 80, 1121)]
         + [("cloud0_in", 120, 1331)],  # frame 120's second cloud never came
@@ -118,7 +120,8 @@ def test_the_frame_trace_names_the_hop_a_slow_frame_waited_on(tmp_path) -> None:
     (slow,) = h["slow_recent"]
     assert slow["stamp_s"] == 0.08 and slow["round_ms"] == 308.0
     assert slow["sim_to_perception"] == 3.0  # the later camera's cloud, its first delivery
-    assert slow["perception"] == 2.0 and slow["policy"] == 1.0 and slow["policy_to_sim"] == 300.0
+    assert slow["joint_state"] == 0.5 and slow["perception"] == 2.0  # from the complete pair
+    assert slow["policy"] == 1.0 and slow["policy_to_sim"] == 300.0
     assert h["hops"]["policy_to_sim"]["max_ms"] == 300.0 and h["hops"]["policy_to_sim"]["n"] == 2
     assert h["hops"]["policy_to_sim"]["over_slow"] == 1
     assert h["lost"] == {"cloud_pair": 1, "observation": 0, "command": 0}

@@ -4,8 +4,9 @@ With the nodes' `trace_dir` parameter set, each node process appends one CSV lin
 to `<trace_dir>/<node>-<pid>.csv`: the event, the frame's stamp (ns of simulated time, the same
 stamp on the clouds, the observation and the command that answers them) and the system-wide
 monotonic clock (ns), so the three processes' lines can be placed on one time axis. `hops`
-joins them per frame: simulator -> perception (the later camera's cloud), perception's own
-work (pairing and the observation), perception -> policy, the policy's inference, policy ->
+joins them per frame: simulator -> perception (the later camera's cloud; the frame's joint
+state beside it), perception's own work (from the complete pair to the observation),
+perception -> policy, the policy's inference, policy ->
 simulator, and the simulator's wake-up after the command. A transport hop includes the
 receiving executor's delay in taking the message: that is where an answer waits unseen.
 
@@ -28,6 +29,7 @@ import numpy as np
 FRAME = "frame"  # sim: the frame's clouds are published
 REPUBLISH = "republish"  # sim: the frame re-published, unanswered after lockstep_wait_s
 CLOUD_IN = ("cloud0_in", "cloud1_in")  # perception: a camera's cloud taken by the executor
+JS_IN = "js_in"  # perception: a joint state taken (one per tick; the frame's pairs its clouds)
 OBS_OUT = "obs_out"  # perception: the observation published
 OBS_REPEAT = "obs_repeat"  # perception: a re-published frame answered again
 OBS_IN = "obs_in"  # policy: the observation taken
@@ -39,7 +41,8 @@ WAKE = "wake"  # sim: the loop woke up for the next period on the answered frame
 # hops: name -> (from event, to event); a frame's first occurrence of each event
 HOPS = {
     "sim_to_perception": (FRAME, "cloud_in"),  # cloud_in: the later of the two cameras
-    "perception": ("cloud_in", OBS_OUT),
+    "joint_state": (FRAME, JS_IN),  # the frame's joint state, beside the clouds
+    "perception": ("pair_in", OBS_OUT),  # pair_in: the later of cloud_in and js_in
     "perception_to_policy": (OBS_OUT, OBS_IN),
     "policy": (OBS_IN, CMD_OUT),
     "policy_to_sim": (CMD_OUT, CMD_IN),
@@ -110,6 +113,9 @@ def _first(events: Iterable[tuple[str, int, int]], window: tuple[int, int] | Non
     for (e, s), t in list(first.items()):  # each camera's first cloud; the later one pairs
         if e == CLOUD_IN[0] and (CLOUD_IN[1], s) in first:
             first[("cloud_in", s)] = max(t, first[(CLOUD_IN[1], s)])
+    for (e, s), t in list(first.items()):  # the pair is complete with the frame's joint state
+        if e == "cloud_in" and (JS_IN, s) in first:
+            first[("pair_in", s)] = max(t, first[(JS_IN, s)])
     return first
 
 

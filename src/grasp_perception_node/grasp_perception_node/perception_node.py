@@ -329,6 +329,7 @@ class PerceptionNode(Node):
             )
             return
         ns = cv.stamp_to_ns(msg.header.stamp)
+        self.trace.mark(frame_trace.JS_IN, ns)
         now = nodekit.now_ns(self)
         why = time_rule.skew(ns, now, self.tol_ns)
         if why is not None:
