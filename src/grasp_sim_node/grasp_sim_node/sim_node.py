@@ -73,7 +73,6 @@ from rcl_interfaces.msg import SetParametersResult
 from rcl_interfaces.srv import SetParameters
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.duration import Duration
-from rclpy.executors import MultiThreadedExecutor
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import CameraInfo, JointState, PointCloud2
@@ -82,6 +81,7 @@ from std_srvs.srv import Trigger
 
 from grasp_msgs_py import actions, contract, frame_trace, hand, nodekit, qos, services, time_rule
 from grasp_msgs_py import convert as cv
+from grasp_msgs_py.executors import PoolExecutor
 from grasp_msgs_py.nodekit import descriptor, relative
 from grasp_sim_node import episode, lift, placement
 from grasp_sim_node.period_timing import PeriodTiming
@@ -998,7 +998,7 @@ def main(args: list[str] | None = None) -> int:
         args,
         __doc__,
         "src/grasp_sim_node/config/sim_node.yaml",
-        executor=lambda: MultiThreadedExecutor(num_threads=2),
+        executor=lambda: PoolExecutor(num_threads=2),
     )
 
 
