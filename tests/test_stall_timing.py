@@ -3,8 +3,13 @@ for the answer), every node's long collector pauses and the nodes' per-frame eve
 into hops, all on the system-wide clock."""
 
 import gc
+import json
+import os
 import time
 
+import pytest
+
+from grasp_msgs_py import frame_trace as ft
 from grasp_msgs_py.nodekit import GcWatch
 from grasp_sim_node.period_timing import PeriodTiming
 
@@ -85,8 +90,6 @@ def _write(trace_dir, name: str, pid: int, rows: list[tuple[str, int, float]]) -
 
 
 def test_the_frame_trace_names_the_hop_a_slow_frame_waited_on(tmp_path) -> None:
-    from grasp_msgs_py import frame_trace as ft
-
     # frame 40 ms: every hop a few ms; frame 80 ms: the command takes 300 ms to reach the sim
     _write(
         tmp_path,
@@ -128,8 +131,6 @@ def test_the_frame_trace_names_the_hop_a_slow_frame_waited_on(tmp_path) -> None:
 
 
 def test_a_restarted_simulator_is_joined_only_within_its_own_lifetime(tmp_path) -> None:
-    from grasp_msgs_py import frame_trace as ft
-
     # both simulator processes published a frame stamped 40 ms; the policy answered each
     _write(tmp_path, "sim_node", 1, [(ft.FRAME, 40, 1000), (ft.CMD_IN, 40, 1004)])
     _write(tmp_path, "sim_node", 9, [(ft.FRAME, 40, 5000), (ft.CMD_IN, 40, 5400)])
@@ -140,10 +141,6 @@ def test_a_restarted_simulator_is_joined_only_within_its_own_lifetime(tmp_path) 
 
 
 def test_a_trace_is_off_without_a_directory_and_flushed_with_one(tmp_path) -> None:
-    import os
-
-    from grasp_msgs_py import frame_trace as ft
-
     off = ft.Trace("", "sim_node")
     off.mark(ft.FRAME, 1)
     off.flush()
@@ -154,3 +151,14 @@ def test_a_trace_is_off_without_a_directory_and_flushed_with_one(tmp_path) -> No
     assert on.path == tmp_path / "t" / f"policy_node-{os.getpid()}.csv"
     on.flush()
     assert [e for e, _, _ in ft.read(on.path)] == [ft.OBS_IN, ft.CMD_OUT]
+
+
+def test_the_frame_trace_command_prints_the_hops_and_names_a_missing_directory(
+    tmp_path, capsys
+) -> None:
+    _write(tmp_path, "sim_node", 1, [(ft.FRAME, 40, 1000), (ft.CMD_IN, 40, 1004)])
+    assert ft.main([str(tmp_path)]) == 0
+    assert json.loads(capsys.readouterr().out)["frames"] == 1
+    with pytest.raises(SystemExit):
+        ft.main([str(tmp_path / "nope")])
+    assert "nope: no such directory" in capsys.readouterr().err

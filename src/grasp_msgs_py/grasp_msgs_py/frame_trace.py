@@ -196,3 +196,22 @@ def hops(trace_dir: Path, slow_s: float, keep: int = 30) -> dict:
         "slow_recent": slow[-keep:],
         "lost": lost,
     }
+
+
+def main(argv: list[str] | None = None) -> int:
+    """`python -m grasp_msgs_py.frame_trace <trace_dir> [--slow-s S]`: the hops as JSON."""
+    import argparse
+    import json
+
+    ap = argparse.ArgumentParser(description=main.__doc__)
+    ap.add_argument("trace_dir", type=Path, help="the nodes' trace_dir")
+    ap.add_argument("--slow-s", type=float, default=0.2, help="a slow frame's round (wall s)")
+    args = ap.parse_args(argv)
+    if not args.trace_dir.is_dir():
+        ap.error(f"{args.trace_dir}: no such directory")
+    print(json.dumps(hops(args.trace_dir, args.slow_s), indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
