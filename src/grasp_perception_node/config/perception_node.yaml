@@ -12,3 +12,4 @@ perception_node:
     stamp_tolerance_s: 0.2       # time rule: stamps further ahead of/behind /clock are dropped
     stats_period_s: 2.0
     log_throttle_s: 2.0
+    trace_dir: ""                # per-frame event trace, <dir>/<node>-<pid>.csv; empty: off

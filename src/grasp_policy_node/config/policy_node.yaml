@@ -12,3 +12,4 @@ policy_node:
     action_rate_hz: 25.0
     stats_period_s: 2.0
     log_throttle_s: 2.0
+    trace_dir: ""                # per-frame event trace, <dir>/<node>-<pid>.csv; empty: off

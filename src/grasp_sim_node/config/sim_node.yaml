@@ -15,3 +15,4 @@ sim_node:
     full_frame_clouds: false     # false: only the object (and the hand hiding it); same object points
     stats_period_s: 2.0          # ~/stats period (wall s)
     log_throttle_s: 2.0          # one log line per kind of bad input per this long
+    trace_dir: ""                # per-frame event trace, <dir>/<node>-<pid>.csv; empty: off
