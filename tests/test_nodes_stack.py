@@ -185,7 +185,9 @@ def test_lockstep_step_service_and_stats(stack) -> None:
         str(c.proc.pid) for c in children
     }
     for name, h in hops["hops"].items():
-        assert 0.0 <= h["p50_ms"] <= h["max_ms"], (name, h)
+        assert h["n"] > 0 and h["p50_ms"] <= h["p99_ms"] <= h["max_ms"], (name, h)
+        # each hop follows its cause, but the joint state, published before the clouds are cast
+        assert h["p50_ms"] >= 0.0 or name == "joint_state", (name, h)
 
 
 @pytest.mark.slow
