@@ -4,11 +4,9 @@ With the nodes' `trace_dir` parameter set, each node process appends one CSV lin
 to `<trace_dir>/<node>-<pid>.csv`: the event, the frame's stamp (ns of simulated time, the same
 stamp on the clouds, the observation and the command that answers them) and the system-wide
 monotonic clock (ns), so the three processes' lines can be placed on one time axis. `hops`
-joins them per frame: simulator -> perception (the later camera's cloud; the frame's joint
-state beside it), perception's own work (from the complete pair to the observation),
-perception -> policy, the policy's inference, policy ->
-simulator, and the simulator's wake-up after the command. A transport hop includes the
-receiving executor's delay in taking the message: that is where an answer waits unseen.
+joins them per frame into the hops of `HOPS`, from the simulator casting the frame's clouds to
+its loop waking up on the answering command. A transport hop includes the receiving executor's
+delay in taking the message: that is where an answer waits unseen.
 
 ROS-free (the nodes call `Trace.mark`); off (no file, no work) when the directory is empty.
 """
@@ -25,11 +23,12 @@ from pathlib import Path
 
 import numpy as np
 
-# events, in pipeline order: (node, event)
-FRAME = "frame"  # sim: the frame's clouds are published
+# events, in pipeline order (the node that marks each, what happened)
+FRAME = "frame"  # sim: the frame's clouds are cast, about to be published
 REPUBLISH = "republish"  # sim: the frame re-published, unanswered after lockstep_wait_s
 CLOUD_IN = ("cloud0_in", "cloud1_in")  # perception: a camera's cloud taken by the executor
-JS_IN = "js_in"  # perception: a joint state taken (one per tick; the frame's pairs its clouds)
+JS_IN = "js_in"  # perception: a joint state taken (one per tick; the frame's own is published
+# before its clouds are cast, so the joint_state hop is usually negative)
 OBS_OUT = "obs_out"  # perception: the observation published
 OBS_REPEAT = "obs_repeat"  # perception: a re-published frame answered again
 OBS_IN = "obs_in"  # policy: the observation taken
