@@ -311,7 +311,7 @@ class SimNode(Node):
         self.create_subscription(
             JointState, relative(contract.COMMAND), self._on_command, t[contract.COMMAND]
         )
-        # services in their own group: with the multi-threaded executor of main a reset that
+        # services in their own group: with the pool executor of main (PoolExecutor) a reset that
         # loads a mesh does not hold up commands, /grasp/step or the other services' refusals
         slow = MutuallyExclusiveCallbackGroup()
         for name, parse, handle, group in (
