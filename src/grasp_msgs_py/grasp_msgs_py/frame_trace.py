@@ -18,6 +18,7 @@ import csv
 import os
 import threading
 import time
+from collections import Counter
 from collections.abc import Iterable
 from pathlib import Path
 
@@ -182,16 +183,13 @@ def hops(trace_dir: Path, slow_s: float, keep: int = 30) -> dict:
                 "over_slow": int((a > slow_s * 1e3).sum()),
             }
         )
-    worst_counts: dict[str, int] = {}
-    for r in slow:
-        worst_counts[r["worst"]] = worst_counts.get(r["worst"], 0) + 1
     return {
         "files": len(files),
         "frames": frames,
         "republished": republished,
         "hops": summary,
         "slow_frames": len(slow),
-        "slow_by_worst_hop": worst_counts,
+        "slow_by_worst_hop": dict(Counter(r["worst"] for r in slow)),
         "slow_recent": slow[-keep:],
         "lost": lost,
     }
