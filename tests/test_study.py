@@ -174,6 +174,18 @@ def test_marks_from_trials(tmp_path):
     assert study.differing_rows(tmp_path, ["complete", "no_r1", "no_r5"]) == ["no_r5"]
 
 
+def test_the_kept_parts_are_read_from_the_recipe():
+    """The report's "stay on in every row" names what the study's recipe has, not a fixed list."""
+    recipe = study.load_recipe(RECIPE)
+    recipe["env"]["reward_scales"].update(settled=1.0, carried=0.0)
+    recipe["env"]["p_push"], recipe["schedule"], recipe["demo_at"] = 0.0, {}, 0
+    text = study.kept_parts(recipe)
+    assert "`settled`" in text and "`carried`" not in text and "`approach`" in text
+    assert "pushes" not in text and "demonstration" not in text
+    recipe["schedule"] = {"env.p_push": [[0, 0.0], [1000, 0.3]]}  # pushes from a later step on
+    assert "pushes" in study.kept_parts(recipe)
+
+
 def test_report_without_runs_claims_nothing(tmp_path):
     out = study.report(tmp_path / "none", tmp_path / "docs" / "ablation.md")
     text = out.read_text()

@@ -874,7 +874,40 @@ def _weighted_terms(runs: dict[str, dict]) -> set[str]:
     return out
 
 
-def report(results: Path, out: Path, figures: Path | None = None, smooth: int = 5) -> Path:
+def kept_parts(recipe: dict) -> str:
+    """The recipe's parts beyond the paper that every row but `paper_only` keeps, in words."""
+    env = recipe["env"]
+    sched = recipe.get("schedule") or {}
+    shaping = [t for t in EXTRA_REWARD_SCALES if env["reward_scales"].get(t, 0.0)]
+    parts = [
+        "the shaping terms " + _and([f"`{t}`" for t in shaping]) if shaping else "",
+        f"r5 at weight {env['reward_scales']['object_speed']:g}"
+        if env["reward_scales"]["object_speed"] != PAPER_REWARD_SCALES["object_speed"]
+        else "",
+        "the training lift phase" if env.get("lift_seconds") else "",
+        "the size augmentation ({} stretched copies)".format(sum("@" in n for n in env["objects"]))
+        if any("@" in n for n in env["objects"])
+        else "",
+        f"the finger-3 cap ({env['action']['f3_max']:g} rad)",
+        "the training pushes (`env.p_push`)" if env.get("p_push") or "env.p_push" in sched else "",
+        "(but `no_key_states`) the back-off demonstration stage (`demo_at`)"
+        if recipe.get("demo_at")
+        else "",
+    ]
+    return _and([p for p in parts if p])
+
+
+def _and(words: list[str]) -> str:
+    return ", ".join(words[:-1]) + " and " + words[-1] if len(words) > 1 else "".join(words)
+
+
+def report(
+    results: Path,
+    out: Path,
+    figures: Path | None = None,
+    smooth: int = 5,
+    recipe: dict | None = None,
+) -> Path:
     """docs/ablation.md (and its figures) from the stored runs under `results` only."""
     from grasp_learning import plot, trial
 
@@ -883,6 +916,9 @@ def report(results: Path, out: Path, figures: Path | None = None, smooth: int = 
     study = {}
     if (results / STUDY).exists():
         study = json.loads((results / STUDY).read_text())
+    if recipe is None:  # what the study ran: its complete row's config, else the recipe now
+        stored = results / "complete_s1" / "config.json"
+        recipe = json.loads(stored.read_text()) if stored.exists() else load_recipe(RECIPE)
     rel = os.path.relpath
     L: list[str] = []
     L += [
@@ -909,14 +945,12 @@ def report(results: Path, out: Path, figures: Path | None = None, smooth: int = 
         "| --- | --- |",
         *(f"| {r.label} (`{r.name}`) | {r.switch} |" for r in ROWS),
         "",
-        "Stay on in every row (but `paper_only`): the shaping terms `approach`, `carried` and "
-        "`outer_contact`, r5 at weight 1, the training lift phase, the size augmentation (nine "
-        "stretched copies), the finger-3 cap (1.4 rad), the training pushes (`env.p_push`) and "
-        "(but `no_key_states`) the back-off demonstration stage (`demo_at`). In every row, "
+        f"Stay on in every row (but `paper_only`): {kept_parts(recipe)}. In every row, "
         "`paper_only` included: "
-        "the trainer (128 envs, PPO settings, the learning-rate schedule, best/ selected on "
-        "trials 0-9 and 100-104) and the simulator (rate-limited fingers); the key initial "
-        "states at the recipe's probabilities (but `no_key_states`).",
+        f"the trainer ({recipe['n_envs']} envs, PPO settings, the learning-rate schedule, "
+        "best/ selected on trials 0-9 and 100-104) and the simulator (rate-limited "
+        "fingers); the key initial states at the recipe's probabilities (but "
+        "`no_key_states`).",
         "",
     ]
     L += ["## Table II: ours beside the paper's", ""]
