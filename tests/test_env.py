@@ -46,6 +46,19 @@ def test_observation_layout_and_spaces(specs):
     }
 
 
+def test_the_settled_terms_speed_scale_comes_from_the_config(specs, monkeypatch):
+    from grasp_learning import reward
+
+    seen = []
+    terms = reward.reward_terms
+    monkeypatch.setattr(reward, "reward_terms", lambda x: seen.append(x.settle_speed) or terms(x))
+    env = GraspVecEnv(2, EnvConfig(settle_speed=0.3), objects=specs, seed=1)
+    env.reset()
+    env.step(np.zeros((2, 7)))
+    assert seen == [0.3]
+    assert EnvConfig().settle_speed == reward.SETTLE_SPEED
+
+
 @pytest.mark.parametrize("noise,lift_s", [(0.0, 0.0), (0.01, 0.0), (0.0, 0.2)])
 def test_vector_and_single_env_agree(specs, noise, lift_s):
     cfg = EnvConfig(

@@ -64,6 +64,7 @@ def test_bad_recipe_values_name_the_file_and_the_field(tmp_path):
         ({"demo": {"backof_steps": 2}}, "unknown fields"),
         ({"demo": {"rounds": 0}}, "rounds"),
         ({"demo_at": -1}, "demo_at"),
+        ({"env": {"settle_speed": 0.0}}, "settle_speed"),
     ):
         d = json.loads(SMOKE.read_text())
         d.update(patch)

@@ -164,6 +164,8 @@ def test_settled_pays_a_secured_grip_on_an_object_at_rest_not_a_dragged_one():
         object_vel=np.array([[0.0, 0.0, 0.0], [0.03, 0.04, 0.0], [0.0, 0.0, 0.0]]),
     )
     assert reward.reward_terms(x)["settled"] == pytest.approx([1.0, np.exp(-1.0), 0.0])
+    x.settle_speed = 0.5  # a broader scale (EnvConfig.settle_speed): a dragged grip pays more
+    assert reward.reward_terms(x)["settled"] == pytest.approx([1.0, np.exp(-0.1), 0.0])
 
 
 def test_total_uses_the_paper_weights_and_terms_switch_off():

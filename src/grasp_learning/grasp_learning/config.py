@@ -9,6 +9,7 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass, field
 
+from grasp_learning.reward import SETTLE_SPEED
 from grasp_msgs_py import contract
 from grasp_msgs_py.actions import ActionScale
 from grasp_policy_node.action_filter import DEFAULT_CUTOFF_HZ
@@ -25,7 +26,7 @@ PAPER_REWARD_SCALES = {
 EXTRA_REWARD_SCALES = {
     "secured_contact": 0.0,  # 1 while inner contacts on >= 2 parts incl. finger 3 or palm
     "held_still": 0.0,  # secured contacts * exp(-object speed relative to the hand / 1 cm/s)
-    "settled": 0.0,  # secured contacts * exp(-object speed / 5 cm/s): no dragging what is held
+    "settled": 0.0,  # secured contacts * exp(-object speed / settle_speed): no dragging
     "self_collision": 0.0,  # -1 on the step that ends an episode by self-collision
     "approach": 0.0,  # exp(-mean_i d_i / 0.1 m): a reach signal that lasts from 30 cm away
     "carried": 0.0,  # in the training lift phase: exp(-lag / 1 cm) of the object behind the hand
@@ -54,6 +55,9 @@ class EnvConfig:
     reward_scales: dict[str, float] = field(
         default_factory=lambda: {**PAPER_REWARD_SCALES, **EXTRA_REWARD_SCALES}
     )
+    # m/s, the settled term's speed scale: at 5 cm/s it pays 0.25 % of its value at 0.3 m/s,
+    # flat where a dragging policy is; a broader scale leaves a gradient there
+    settle_speed: float = SETTLE_SPEED
     objects: tuple[str, ...] = ("cube", "005_tomato_soup_can", "006_mustard_bottle", "013_apple")
     # Start kinds (probabilities; the rest are normal random starts): paper section III-F.
     p_close_fingers: float = 0.15
@@ -99,6 +103,8 @@ class EnvConfig:
             raise ValueError(f"lift_seconds must be >= 0, not {self.lift_seconds!r}")
         if not self.action_cutoff_hz > 0:
             raise ValueError(f"action_cutoff_hz must be positive, not {self.action_cutoff_hz!r}")
+        if not self.settle_speed > 0:
+            raise ValueError(f"settle_speed must be positive, not {self.settle_speed!r}")
         if not self.finger_speed_scale > 0:
             raise ValueError(
                 f"finger_speed_scale must be positive, not {self.finger_speed_scale!r}"

@@ -247,6 +247,7 @@ class GraspVecEnv:
                 object_rise=object_rise,
                 outer_contact=c.outer,
                 relative_speed=relative_speed(sim),
+                settle_speed=self.cfg.settle_speed,
             )
         )
         rew = reward.total_reward(terms, self.cfg.reward_scales)

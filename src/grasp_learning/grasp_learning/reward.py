@@ -26,7 +26,7 @@ from grasp_sim_node.grasp_state import SECURE_SPEED
 APPROACH_LENGTH = 0.1  # m, length scale of the extra approach term
 CARRY_MIN_RISE = 0.01  # m the hand must have risen before the carried term pays
 CARRY_LAG = 0.01  # m, length scale of the carried term's lag of the object behind the hand
-SETTLE_SPEED = 0.05  # m/s, speed scale of the settled term (the wrist's top speed is 0.35)
+SETTLE_SPEED = 0.05  # m/s, default speed scale of the settled term (EnvConfig.settle_speed)
 
 TERMS = (
     "reach",
@@ -62,6 +62,7 @@ class RewardInputs:
     object_rise: np.ndarray | None = None  # (E,) m the object's centre of mass rose meanwhile
     outer_contact: np.ndarray | None = None  # (E,) bool, a finger's or the palm's back touches
     relative_speed: np.ndarray | None = None  # (E,) m/s, the object's speed relative to the hand
+    settle_speed: float = SETTLE_SPEED  # m/s, the settled term's speed scale
 
 
 def carried(hand_rise: np.ndarray | None, object_rise: np.ndarray | None) -> np.ndarray:
@@ -175,9 +176,9 @@ def reward_terms(x: RewardInputs) -> dict[str, np.ndarray]:
             else x.secured_contacts * np.exp(-x.relative_speed / SECURE_SPEED)
         ),
         # extra: the secured contacts while the object rests on the ground (exp(-its speed /
-        # SETTLE_SPEED)): a held object dragged along slips in the hand and is never secured
+        # settle_speed)): a held object dragged along slips in the hand and is never secured
         "settled": x.secured_contacts
-        * np.exp(-np.linalg.norm(x.object_vel, axis=1) / SETTLE_SPEED),
+        * np.exp(-np.linalg.norm(x.object_vel, axis=1) / x.settle_speed),
         "self_collision": -x.self_collision.astype(float),
         # extra: a reach signal that does not fade with distance as r1's exp(-sum of 16 d) does
         "approach": np.where(seen, np.exp(-x.d.mean(1) / APPROACH_LENGTH), 0.0),
