@@ -55,8 +55,8 @@ class EnvConfig:
     reward_scales: dict[str, float] = field(
         default_factory=lambda: {**PAPER_REWARD_SCALES, **EXTRA_REWARD_SCALES}
     )
-    # m/s, the settled term's speed scale: at 5 cm/s it pays 0.25 % of its value at 0.3 m/s,
-    # flat where a dragging policy is; a broader scale leaves a gradient there
+    # m/s, the settled term's speed scale: a narrow one is flat at the speeds a dragging
+    # policy moves at (exp(-6) at 0.3 m/s for 5 cm/s), a broader one leaves a gradient there
     settle_speed: float = SETTLE_SPEED
     objects: tuple[str, ...] = ("cube", "005_tomato_soup_can", "006_mustard_bottle", "013_apple")
     # Start kinds (probabilities; the rest are normal random starts): paper section III-F.
