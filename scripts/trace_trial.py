@@ -26,6 +26,13 @@ from grasp_msgs_py import hand, obs_layout
 from grasp_policy_node.policy import LearnedPolicy, read_card
 
 
+def batch(index: int, trials: int, first_trial: int | None) -> list[int]:
+    """The batch's trial indices: from `first_trial`, or else the block of `trials` that holds
+    `index`, as the commands' ranges (10-19, 20-29, ...) batch it."""
+    first = index - index % trials if first_trial is None else first_trial
+    return list(range(first, first + trials))
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("object", help="a YCB name, cube, or a mesh/variant as grasp_eval takes")
@@ -33,12 +40,17 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("index", type=int, help="trial index (the seed is fixed by it)")
     ap.add_argument("--model", default="models/ppo_grasp")
     ap.add_argument("--trials", type=int, default=10, help="the batch, as grasp_eval --trials")
-    ap.add_argument("--first-trial", type=int, default=0, help="as grasp_eval --first-trial")
+    ap.add_argument(
+        "--first-trial",
+        type=int,
+        default=None,
+        help="as grasp_eval --first-trial (default: the block of --trials that holds index)",
+    )
     ap.add_argument("--every", type=int, default=10, help="print every N policy steps")
     args = ap.parse_args(argv)
     if args.every < 1 or args.trials < 1:
         ap.error("--every and --trials must be >= 1")
-    indices = list(range(args.first_trial, args.first_trial + args.trials))
+    indices = batch(args.index, args.trials, args.first_trial)
     if args.index not in indices:
         ap.error(f"index {args.index} is not in the batch {indices[0]}-{indices[-1]}")
     e = indices.index(args.index)

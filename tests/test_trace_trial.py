@@ -1,5 +1,5 @@
 """scripts/trace_trial.py (the README's one-trial timeline) prints the trial it is asked for and
-refuses an index outside the batch."""
+refuses an index outside the batch it is given."""
 
 from __future__ import annotations
 
@@ -26,4 +26,11 @@ def test_trace_trial_prints_the_chosen_trial_of_the_batch(capsys):
     assert [re.match(r"t=(\S+)", x).group(1) for x in lines] == ["0.04", "4.04"]
     assert all("obj_palm=" in x and "inner=" in x for x in lines)
     with pytest.raises(SystemExit):
-        trace.main(["cube", "static", "5", "--trials", "2"])  # not in the batch 0-1
+        trace.main(["cube", "static", "5", "--trials", "2", "--first-trial", "0"])  # batch 0-1
+
+
+def test_the_default_batch_is_the_block_that_holds_the_index():
+    trace = load()
+    assert trace.batch(12, 10, None) == list(range(10, 20))  # the gate's training-object range
+    assert trace.batch(102, 5, None) == list(range(100, 105))  # the selection's key trials
+    assert trace.batch(3, 10, 2) == list(range(2, 12))  # --first-trial as given
