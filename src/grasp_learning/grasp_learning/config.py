@@ -9,7 +9,6 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass, field
 
-from grasp_learning.reward import SETTLE_SPEED
 from grasp_msgs_py import contract
 from grasp_msgs_py.actions import ActionScale
 from grasp_policy_node.action_filter import DEFAULT_CUTOFF_HZ
@@ -22,6 +21,7 @@ PAPER_REWARD_SCALES = {
     "contact": 2.0,  # r4 = mean(tau / tau_max * exp(-(qdot / qdot_max)^2)), touching fingers
     "object_speed": 0.3,  # r5 = exp(-|v_obj|) - 1
 }
+SETTLE_SPEED = 0.05  # m/s, default speed scale of the settled term (EnvConfig.settle_speed)
 # Terms beyond the paper's: named, switchable, off (0) in the paper configuration.
 EXTRA_REWARD_SCALES = {
     "secured_contact": 0.0,  # 1 while inner contacts on >= 2 parts incl. finger 3 or palm

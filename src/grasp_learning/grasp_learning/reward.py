@@ -20,13 +20,13 @@ from itertools import combinations
 
 import numpy as np
 
+from grasp_learning.config import SETTLE_SPEED
 from grasp_msgs_py import hand
 from grasp_sim_node.grasp_state import SECURE_SPEED
 
 APPROACH_LENGTH = 0.1  # m, length scale of the extra approach term
 CARRY_MIN_RISE = 0.01  # m the hand must have risen before the carried term pays
 CARRY_LAG = 0.01  # m, length scale of the carried term's lag of the object behind the hand
-SETTLE_SPEED = 0.05  # m/s, default speed scale of the settled term (EnvConfig.settle_speed)
 
 TERMS = (
     "reach",
