@@ -901,13 +901,7 @@ def _and(words: list[str]) -> str:
     return ", ".join(words[:-1]) + " and " + words[-1] if len(words) > 1 else "".join(words)
 
 
-def report(
-    results: Path,
-    out: Path,
-    figures: Path | None = None,
-    smooth: int = 5,
-    recipe: dict | None = None,
-) -> Path:
+def report(results: Path, out: Path, figures: Path | None = None, smooth: int = 5) -> Path:
     """docs/ablation.md (and its figures) from the stored runs under `results` only."""
     from grasp_learning import plot, trial
 
@@ -916,9 +910,9 @@ def report(
     study = {}
     if (results / STUDY).exists():
         study = json.loads((results / STUDY).read_text())
-    if recipe is None:  # what the study ran: its complete row's config, else the recipe now
-        stored = results / "complete_s1" / "config.json"
-        recipe = json.loads(stored.read_text()) if stored.exists() else load_recipe(RECIPE)
+    # what the study ran: its complete row's config, else the recipe now
+    stored = results / "complete_s1" / "config.json"
+    recipe = json.loads(stored.read_text()) if stored.exists() else load_recipe(RECIPE)
     rel = os.path.relpath
     L: list[str] = []
     L += [
