@@ -76,6 +76,45 @@ def test_verdicts_follow_the_lines_thresholds_and_intervals():
     assert "not measured" in gate.table(v)
 
 
+def test_unrecovered_trials_are_split_into_lifted_unsecured_and_not_lifted():
+    # close fingers: 4 recovered, 3 lifted without a secured grasp, 3 dropped
+    recs = [
+        _record(
+            "test/close_fingers/lift",
+            "mug",
+            i,
+            failure_at=0.0,
+            recovery_time=1.0 if i < 4 else None,
+            success=i < 7,
+        )
+        for i in range(10)
+    ]
+    # the push reached 2 of 4 trials; the 2 it missed are no recovery trials at all
+    recs += [
+        _record("test/reactive/lift", "mug", i, failure_at=1.0 if i < 2 else None) for i in range(4)
+    ]
+    recs += [_record("test/static/lift", "mug", i, success=False) for i in range(3)]
+    v = gate.verdicts(recs)
+    m = v["recovery_misses"]
+    assert set(m) == {"test/close_fingers/lift", "test/reactive/lift"}  # no shallow trials
+    assert m["test/close_fingers/lift"] == {
+        "failures": 10,
+        "recovered": 4,
+        "lifted_unsecured": 3,
+        "not_lifted": 3,
+    }
+    assert m["test/reactive/lift"] == {
+        "failures": 2,
+        "recovered": 0,
+        "lifted_unsecured": 2,
+        "not_lifted": 0,
+    }
+    text = gate.table(v)
+    assert "close fingers 3 lifted without a secured grasp, 3 not lifted (of 6)" in text
+    assert "reactive 2 lifted without a secured grasp, 0 not lifted (of 2)" in text
+    assert gate.misses_text({}) == ""
+
+
 @pytest.mark.slow
 def test_a_gate_run_stores_every_trial_and_resumes_without_rerunning(tmp_path, capsys):
     cells = (gate.Cell("train", "static", "lift"),)

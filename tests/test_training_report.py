@@ -107,3 +107,31 @@ def test_ship_decision_comes_from_the_stored_gates(tmp_path):
     assert "## The shipped policy on the same gate" in text
     assert "`models/ppo_grasp` stays**: no seed of the recipe passes the gate (the best, " in text
     assert "`grasp_s1`, passes 2 of 12 lines; the shipped policy 1)" in text
+
+
+def test_a_gate_stored_before_the_misses_field_gets_them_from_its_trials(tmp_path):
+    folder = tmp_path / "gate"
+    folder.mkdir()
+    base = {f: None for f in trial.TrialResult.__dataclass_fields__}
+    recs = [
+        {**base, "cell": "test/shallow_grasp/lift", "success": i < 3, "failure_at": 0.0}
+        for i in range(5)
+    ]
+    old = gate.verdicts(recs)
+    del old["recovery_misses"]
+    (folder / "gate.json").write_text(json.dumps(old))
+    assert "recovery_misses" not in training_report.read_gate(folder)  # no trials stored
+    (folder / "trials.jsonl").write_text("".join(json.dumps(r) + "\n" for r in recs))
+    m = training_report.read_gate(folder)["recovery_misses"]
+    assert m == {
+        "test/shallow_grasp/lift": {
+            "failures": 5,
+            "recovered": 0,
+            "lifted_unsecured": 3,
+            "not_lifted": 2,
+        }
+    }
+    assert "shallow grasp 3 lifted without a secured grasp" in gate.table(
+        training_report.read_gate(folder)
+    )
+    assert training_report.read_gate(tmp_path / "none") is None

@@ -102,6 +102,7 @@ LINES = (
     Line("unseen carried lift", "test/carried/lift", "lift", REFERENCE_LIFT["carried"], "within"),
 )
 GOAL_RECOVERY_S = 1.5  # mean recovery time on the unseen objects: the goal, not a line
+RECOVERY_CELLS = ("test/reactive/lift", "test/close_fingers/lift", "test/shallow_grasp/lift")
 
 
 def _objects(which: str, only: list[str] | None = None) -> list[str]:
@@ -164,6 +165,35 @@ def run(
     return records
 
 
+def recovery_misses(records: list[dict]) -> dict[str, dict]:
+    """Why the unseen recovery trials were not recovered, per cell: a trial with a failure event
+    either lifts without a secured grasp after it (the hand holds the object but it keeps moving
+    in the hand, as a dragged object does) or does not lift at all."""
+    out = {}
+    for cell in RECOVERY_CELLS:
+        res = [r for r in records if r["cell"] == cell and r.get("failure_at") is not None]
+        if not res:
+            continue
+        missed = [r for r in res if r.get("recovery_time") is None]
+        out[cell] = {
+            "failures": len(res),
+            "recovered": len(res) - len(missed),
+            "lifted_unsecured": sum(bool(r["success"]) for r in missed),
+            "not_lifted": sum(not r["success"] for r in missed),
+        }
+    return out
+
+
+def misses_text(misses: dict[str, dict]) -> str:
+    """One sentence for a report: what the unrecovered trials of each recovery cell did."""
+    parts = [
+        f"{cell.split('/')[1].replace('_', ' ')} {m['lifted_unsecured']} lifted without a secured "
+        f"grasp, {m['not_lifted']} not lifted (of {m['failures'] - m['recovered']})"
+        for cell, m in misses.items()
+    ]
+    return "Unrecovered unseen trials: " + "; ".join(parts) + "." if parts else ""
+
+
 def verdicts(records: list[dict]) -> dict:
     """Each line's measured value, interval and verdict from the stored trial records."""
     by: dict[str, list[trial.TrialResult]] = {}
@@ -208,7 +238,7 @@ def verdicts(records: list[dict]) -> dict:
         )
     rec = [
         r.recovery_time
-        for c in ("test/reactive/lift", "test/close_fingers/lift", "test/shallow_grasp/lift")
+        for c in RECOVERY_CELLS
         for r in by.get(c, [])
         if r.recovery_time is not None
     ]
@@ -223,6 +253,7 @@ def verdicts(records: list[dict]) -> dict:
         ),
         "recovery_time_mean_unseen": sum(rec) / len(rec) if rec else None,
         "recovery_time_goal_s": GOAL_RECOVERY_S,
+        "recovery_misses": recovery_misses(records),
     }
 
 
@@ -245,6 +276,8 @@ def table(v: dict) -> str:
         f"mean recovery time on the unseen objects {'-' if t is None else f'{t:.2f} s'} (goal < "
         f"{v['recovery_time_goal_s']} s)."
     )
+    if v.get("recovery_misses"):
+        rows.append(misses_text(v["recovery_misses"]))
     m = v.get("machine")
     if m is not None and "wall_s" in v:
         probe = m.get("probe_after", {})

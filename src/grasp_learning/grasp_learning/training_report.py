@@ -107,15 +107,24 @@ def recipe_differences(cfg: dict) -> list[str]:
     return [k for k in _diff(cfg, recipe) if k not in ("seed", "total_timesteps")]
 
 
+def read_gate(folder: Path) -> dict | None:
+    """A stored gate's verdicts; what its trials say about unrecovered trials is recomputed from
+    its `trials.jsonl` when its `gate.json` predates that field."""
+    if not (folder / "gate.json").exists():
+        return None
+    v = json.loads((folder / "gate.json").read_text())
+    if "recovery_misses" not in v and (folder / "trials.jsonl").exists():
+        v["recovery_misses"] = gate.recovery_misses(gate.load_trials(folder / "trials.jsonl"))
+    return v
+
+
 def summarize_run(folder: Path) -> dict:
     cfg = json.loads((folder / "config.json").read_text())
     prog = read_progress(folder / "progress.csv")
     ev = read_eval(folder / "eval.csv")
     cf = _close_fingers(folder / "eval_close_fingers.csv")
     info = json.loads((folder / "run.json").read_text()) if (folder / "run.json").exists() else {}
-    gate_v = None
-    if (folder / "gate" / "gate.json").exists():
-        gate_v = json.loads((folder / "gate" / "gate.json").read_text())
+    gate_v = read_gate(folder / "gate")
     out = {
         "name": folder.name,
         "seed": cfg["seed"],
@@ -223,10 +232,9 @@ def ship_lines(results: Path, runs: list[tuple[Path, dict]]) -> list[str]:
     """The ship decision from the stored gates: the passing seed that scores best on the
     selection range replaces models/ppo_grasp unless the shipped policy, on the same gate,
     passes more lines (ties: the mean of the gate's percentages)."""
-    path = results / SHIPPED_GATE
-    if not path.exists():
+    shipped = read_gate(results / SHIPPED_GATE.parent)
+    if shipped is None:
         return []
-    shipped = json.loads(path.read_text())
     lines = [
         "## The shipped policy on the same gate",
         "",
