@@ -63,6 +63,8 @@ def test_bad_recipe_values_name_the_file_and_the_field(tmp_path):
         ({"schedule": {"env.reward_scales.nope": [[0, 1.0]]}}, "unknown keys"),
         ({"demo": {"backof_steps": 2}}, "unknown fields"),
         ({"demo": {"rounds": 0}}, "rounds"),
+        ({"demo": {"still_after": 0}}, "still_after"),
+        ({"demo": {"still_while_held": "yes"}}, "still_while_held"),
         ({"demo_at": -1}, "demo_at"),
         ({"env": {"settle_speed": 0.0}}, "settle_speed"),
     ):

@@ -99,3 +99,28 @@ def test_collection_pushes_armed_episodes_once_the_hand_is_near(monkeypatch):
     dv = env.sim.object_vel()[:, :3] - before
     assert np.linalg.norm(dv[0]) == pytest.approx(REACTIVE_SPEED) and dv[0, 2] == 0.0
     np.testing.assert_allclose(dv[1:], 0.0)
+
+
+def test_the_expert_keeps_the_wrist_still_once_secured_contacts_have_held(monkeypatch):
+    from grasp_learning.env import GraspVecEnv
+
+    cfg = load_env_config(None, read_card(SHIPPED))
+    cfg.objects = ("cube",)
+    cfg.p_close_fingers = cfg.p_shallow_grasp = cfg.p_carried = cfg.p_push = 0.0
+    policy = LearnedPolicy(SHIPPED)
+    # env 0 holds at every step, env 1 never
+    monkeypatch.setattr(reopen_demo, "secured_contacts", lambda parts: np.array([True, False]))
+    dc = reopen_demo.DemoConfig(n_envs=2, steps_per_round=5, still_while_held=True, still_after=2)
+    x, y, demo, still = reopen_demo.collect(
+        GraspVecEnv(2, cfg, seed=3), policy, policy.actor, dc, use_expert=True
+    )
+    assert still.reshape(5, 2).tolist() == [[s >= 2, False] for s in range(5)]  # held 0-4 steps
+    assert not demo.any()
+    np.testing.assert_array_equal(y[still, :3], 0.0)  # the wrist stops, the fingers do not
+    mean = reopen_demo._mean(policy.actor, policy, x)  # batched differently: float32 bits
+    np.testing.assert_allclose(y[still, 3:], mean[still, 3:], atol=1e-5)
+    np.testing.assert_allclose(y[~still], mean[~still], atol=1e-5)
+    assert np.abs(mean[still, :3]).max() > 0.01  # the policy alone would have moved
+    off = reopen_demo.DemoConfig(n_envs=2, steps_per_round=5)
+    *_, none = reopen_demo.collect(GraspVecEnv(2, cfg, seed=3), policy, policy.actor, off, True)
+    assert not none.any()

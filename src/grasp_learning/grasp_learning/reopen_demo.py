@@ -12,6 +12,12 @@ module teaches it to the network by DAgger (Ross et al., 2011) with a composite 
   wrist moves straight back along the palm normal at full speed, fingers 1 and 2 stay curled and
   finger 3 goes to the top of its action range; after that, and in every other episode, the
   expert is the original policy itself (its deterministic mean);
+- with `still_while_held`, the expert also keeps the wrist still while it holds: wherever the
+  secured-grasp contacts (`grasp_state.secured_contacts`) have held `still_after` control steps,
+  its wrist command is zero (fingers as the policy's). The gate counts a lift as a recovery only
+  after a secured grasp, under 1 cm/s relative to the hand for 0.3 s, and the policies keep
+  moving the wrist while they hold: zeroing it there turned 90 of the shipped policy's 140
+  unseen close-fingers recoveries into 122 (`python scripts/hold_probe.py`);
 - states come from the learner's own rollouts in the training environment (round 0 executes the
   expert, later rounds the current learner), labelled by the expert; the actor is fitted by
   weighted least squares on its unclipped mean, the demonstrated steps weighted to a fixed share
@@ -40,6 +46,7 @@ import torch
 
 from grasp_msgs_py import actions
 from grasp_msgs_py.services import CLOSE_FINGERS, NORMAL
+from grasp_sim_node.grasp_state import secured_contacts
 
 
 @dataclass
@@ -70,9 +77,24 @@ class DemoConfig:
     """share of the loss carried by the demonstrated (backing-off) steps"""
     seed: int = 1
     """seed of the environments and of the minibatch order"""
+    still_while_held: bool = False
+    """the expert's wrist command is zero while the secured-grasp contacts hold"""
+    still_after: int = 2
+    """control steps those contacts must have held before the wrist stops"""
 
     def validate(self) -> None:
-        for name in ("backoff_steps", "n_envs", "steps_per_round", "rounds", "epochs"):
+        if not isinstance(self.still_while_held, bool):
+            raise ValueError(
+                f"still_while_held must be true or false, not {self.still_while_held!r}"
+            )
+        for name in (
+            "backoff_steps",
+            "n_envs",
+            "steps_per_round",
+            "rounds",
+            "epochs",
+            "still_after",
+        ):
             v = getattr(self, name)
             if not isinstance(v, int) or isinstance(v, bool) or v < 1:
                 raise ValueError(f"{name} must be a positive integer, not {v!r}")
@@ -140,33 +162,40 @@ def collect(
     rng: np.random.Generator | None = None,
     stop=None,
 ):
-    """One round: (obs, expert label, demonstrated?) for every interaction step of `env`'s
-    rollouts, executing the expert (`use_expert`) or the learner (clipped, as deployed)."""
+    """One round: (obs, expert label, demonstrated?, held still?) for every interaction step of
+    `env`'s rollouts, executing the expert (`use_expert`) or the learner (clipped, as
+    deployed). Demonstrated = the back-off; held still = a label whose wrist the expert stops."""
     from grasp_learning import trial
 
     rng = rng or np.random.default_rng(dc.seed)
-    xs, ys, demo = [], [], []
+    xs, ys, demo, still = [], [], [], []
     obs = env.reset()
     armed = np.zeros(env.n_envs, bool)  # a push is still due in this episode
+    held = np.zeros(env.n_envs, int)  # control steps the secured-grasp contacts have held
     for _ in range(dc.steps_per_round):
         _check(stop)
         steps = env.steps.copy()
         kinds = np.array([s.kind for s in env.starts])
         fresh = steps == 0
+        held[fresh] = 0
         armed[fresh] = (kinds[fresh] == NORMAL) & (rng.random(int(fresh.sum())) < dc.p_push)
         acting = steps < env.cfg.max_steps  # the frozen lift phase ignores actions
         is_demo = (kinds == CLOSE_FINGERS) & (steps < dc.backoff_steps)
+        is_still = dc.still_while_held & ~is_demo & (held >= dc.still_after)
         label = _mean(policy.actor, policy, obs)
         label[is_demo] = backoff_action(int(is_demo.sum()))
+        label[is_still, :3] = 0.0  # vx, vy, wyaw
         xs.append(obs[acting])
         ys.append(label[acting])
         demo.append(is_demo[acting])
+        still.append(is_still[acting])
         act = label if use_expert else _mean(learner, policy, obs)
         obs, *_ = env.step(np.clip(act, -1.0, 1.0))
+        held = np.where(secured_contacts(env.last_contacts.inner_parts), held + 1, 0)
         if armed.any():
             interacting = (env.steps > 0) & (env.steps < env.cfg.max_steps)
             armed[trial.reactive_push(env, armed & interacting, [rng] * env.n_envs)] = False
-    return np.concatenate(xs), np.concatenate(ys), np.concatenate(demo)
+    return tuple(np.concatenate(z) for z in (xs, ys, demo, still))
 
 
 def fit(learner, policy, x, y, demo, dc: DemoConfig, rng: np.random.Generator, stop=None) -> float:
@@ -241,9 +270,11 @@ def run(model_dir: Path, env_cfg, out: Path, dc: DemoConfig, log=print, stop=Non
     data: list[tuple] = []
     history = []
     for r in range(dc.rounds):
-        x, y, demo = collect(env, policy, learner, dc, use_expert=(r == 0), rng=rng, stop=stop)
-        data.append((x, y, demo))
-        xa, ya, da = (np.concatenate(p) for p in zip(*data, strict=True))
+        x, y, demo, still = collect(
+            env, policy, learner, dc, use_expert=(r == 0), rng=rng, stop=stop
+        )
+        data.append((x, y, demo, still))
+        xa, ya, da, sa = (np.concatenate(p) for p in zip(*data, strict=True))
         loss = fit(learner, policy, xa, ya, da, dc, rng, stop=stop)
         # how far the learner is from its labels on the demonstrated steps (normalised units)
         gap = (
@@ -256,13 +287,14 @@ def run(model_dir: Path, env_cfg, out: Path, dc: DemoConfig, log=print, stop=Non
                 "round": r,
                 "samples": int(len(xa)),
                 "demo_samples": int(da.sum()),
+                "still_samples": int(sa.sum()),
                 "loss": loss,
                 "demo_abs_error": gap,
             }
         )
         log(
             f"round {r}: {len(xa)} samples ({int(da.sum())} demonstrated), loss {loss:.4f}, "
-            f"mean |error| on demonstrated steps {gap:.3f}"
+            f"mean |error| on demonstrated steps {gap:.3f}, {int(sa.sum())} labels held still"
         )
     extra = {
         "demo_finetune": {
@@ -271,8 +303,9 @@ def run(model_dir: Path, env_cfg, out: Path, dc: DemoConfig, log=print, stop=Non
             "rounds": history,
             "wall_s": time.time() - t0,
             "git_commit": git_commit(),
-            "method": "DAgger with a back-off-then-original-policy expert "
-            "(grasp_learning.reopen_demo)",
+            "method": "DAgger with a back-off-then-original-policy expert"
+            + (", the wrist still while held" if dc.still_while_held else "")
+            + " (grasp_learning.reopen_demo)",
         }
     }
     save(learner, policy, model_dir, out, extra)
@@ -295,7 +328,11 @@ def main(argv: list[str] | None = None) -> int:
     )
     ap.add_argument("--out", type=Path, required=True, help="model directory to write")
     for f in DemoConfig.__dataclass_fields__.values():
-        ap.add_argument("--" + f.name.replace("_", "-"), type=type(f.default), default=f.default)
+        flag = "--" + f.name.replace("_", "-")
+        if isinstance(f.default, bool):
+            ap.add_argument(flag, action=argparse.BooleanOptionalAction, default=f.default)
+        else:
+            ap.add_argument(flag, type=type(f.default), default=f.default)
     args = ap.parse_args(argv)
     from grasp_learning.evaluate import load_env_config
     from grasp_learning.train import TrainConfig
