@@ -184,6 +184,10 @@ def test_the_kept_parts_are_read_from_the_recipe():
     assert "pushes" not in text and "demonstration" not in text
     recipe["schedule"] = {"env.p_push": [[0, 0.0], [1000, 0.3]]}  # pushes from a later step on
     assert "pushes" in study.kept_parts(recipe)
+    recipe["demo_at"], recipe["demo"] = 1000, {"still_while_held": True}
+    assert "demonstration stage (`demo_at`, its expert's wrist still while it holds)" in (
+        study.kept_parts(recipe)
+    )
 
 
 def test_report_without_runs_claims_nothing(tmp_path):

@@ -878,6 +878,7 @@ def kept_parts(recipe: dict) -> str:
     """The recipe's parts beyond the paper that every row but `paper_only` keeps, in words."""
     env = recipe["env"]
     sched = recipe.get("schedule") or {}
+    demo = recipe.get("demo") or {}
     shaping = [t for t in EXTRA_REWARD_SCALES if env["reward_scales"].get(t, 0.0)]
     parts = [
         "the shaping terms " + _and([f"`{t}`" for t in shaping]) if shaping else "",
@@ -890,7 +891,9 @@ def kept_parts(recipe: dict) -> str:
         else "",
         f"the finger-3 cap ({env['action']['f3_max']:g} rad)",
         "the training pushes (`env.p_push`)" if env.get("p_push") or "env.p_push" in sched else "",
-        "(but `no_key_states`) the back-off demonstration stage (`demo_at`)"
+        "(but `no_key_states`) the back-off demonstration stage (`demo_at`"
+        + (", its expert's wrist still while it holds" if demo.get("still_while_held") else "")
+        + ")"
         if recipe.get("demo_at")
         else "",
     ]
