@@ -58,6 +58,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--trials", type=int, default=10)
     ap.add_argument("--after", type=int, default=2, help="control steps of secured contacts")
     args = ap.parse_args(argv)
+    if args.trials < 1 or args.after < 1:
+        ap.error("--trials and --after must be >= 1")
     names = {"test": objmod.TEST_OBJECTS, "train": objmod.TRAIN_OBJECTS}.get(args.objects)
     names = names or args.objects.split(",")
     cfg = load_env_config(None, read_card(args.model))
