@@ -43,11 +43,17 @@ def test_rows_derive_from_the_recipe_by_one_switch():
     base = study.derive(recipe, "complete", 1, budget)
     assert base["total_timesteps"] == budget and base["seed"] == 1
     assert _changes(recipe, base) <= {"total_timesteps", "seed"}
-    assert _changes(base, study.derive(recipe, "no_key_states", 1, budget)) == {
+    no_keys = study.derive(recipe, "no_key_states", 1, budget)
+    scheduled = [
+        k for k in recipe.get("schedule") or {} if k.startswith("env.p_") and "push" not in k
+    ]
+    assert _changes(base, no_keys) == {
         "env.p_close_fingers",
         "env.p_shallow_grasp",
         *(["demo_at"] if recipe.get("demo_at") else []),  # its expert starts at close fingers
+        *(["schedule"] if scheduled else []),  # a scheduled share would bring them back
     }
+    assert not set(scheduled) & set(no_keys["schedule"])
     for r, term in study.R_TERMS.items():
         d = study.derive(recipe, f"no_{r}", 1, budget)
         assert d["env"]["reward_scales"][term] == 0.0
