@@ -2,24 +2,18 @@
 
 from __future__ import annotations
 
-import importlib.util
 import re
-from pathlib import Path
 from types import SimpleNamespace
 
 import numpy as np
 import pytest
+from script_module import load_script
 
 from grasp_msgs_py import actions, hand
 
-SCRIPT = Path(__file__).resolve().parents[1] / "scripts" / "hold_probe.py"
-
 
 def load():
-    spec = importlib.util.spec_from_file_location("hold_probe", SCRIPT)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    return load_script("hold_probe")
 
 
 class Constant:

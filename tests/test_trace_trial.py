@@ -3,20 +3,14 @@ refuses an index outside the batch it is given."""
 
 from __future__ import annotations
 
-import importlib.util
 import re
-from pathlib import Path
 
 import pytest
-
-SCRIPT = Path(__file__).resolve().parents[1] / "scripts" / "trace_trial.py"
+from script_module import load_script
 
 
 def load():
-    spec = importlib.util.spec_from_file_location("trace_trial", SCRIPT)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    return load_script("trace_trial")
 
 
 def test_trace_trial_prints_the_chosen_trial_of_the_batch(capsys):
