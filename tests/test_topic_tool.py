@@ -82,11 +82,19 @@ def run_tool(*args: str, timeout: float = 30.0) -> subprocess.CompletedProcess[s
 
 
 def test_list_shows_topics_and_types(publishers) -> None:
-    out = run_tool("list", "-t", "--wait", "2.5")  # generous: 2 shared cores
+    out = run_tool("list", "-t", "--wait", "6")  # it returns once settled; 6 s for a loaded machine
     assert out.returncode == 0, out.stderr
     lines = out.stdout.splitlines()
     assert f"{CHATTER} [std_msgs/msg/String]" in lines, out.stdout
     assert f"{POINTS} [sensor_msgs/msg/PointCloud2]" in lines, out.stdout
+
+
+def test_list_waits_for_another_nodes_topics_not_just_the_node() -> None:
+    own = {"/parameter_events"}
+    settle = topic_tool.LIST_SETTLE_S
+    assert not topic_tool.list_settled({"/parameter_events"}, own, 10 * settle)  # only ours
+    assert not topic_tool.list_settled({"/parameter_events", CHATTER}, own, 0.5 * settle)
+    assert topic_tool.list_settled({"/parameter_events", CHATTER}, own, settle)
 
 
 def test_echo_once(publishers) -> None:

@@ -202,9 +202,22 @@ def format_message(msg: Any, field: str | None = None, limit: int = MAX_INLINE) 
 LIST_SETTLE_S = 1.0  # list: the topic set must stay unchanged this long (discovery is gradual)
 
 
+def list_settled(topics: set[str], own: set[str], unchanged_s: float) -> bool:
+    """Discovery has settled for `list`: the topic set has not changed for LIST_SETTLE_S and
+    holds a topic this tool does not publish itself. A known node is not enough: on a loaded
+    machine its endpoints arrive after it, and `list` would print only its own topics."""
+    return unchanged_s >= LIST_SETTLE_S and bool(topics - own)
+
+
 def cmd_list(node: Node, executor: SingleThreadedExecutor, args: argparse.Namespace) -> int:
     start = time.monotonic()
     deadline = start + args.wait
+    own = {
+        n
+        for n, _ in node.get_publisher_names_and_types_by_node(
+            node.get_name(), node.get_namespace()
+        )
+    }
     seen: set[str] = set()
     changed = start
     while time.monotonic() < deadline:  # discovery needs a moment; listen until it settles
@@ -212,10 +225,7 @@ def cmd_list(node: Node, executor: SingleThreadedExecutor, args: argparse.Namesp
         now = set(n for n, _ in node.get_topic_names_and_types())
         if now != seen:
             seen, changed = now, time.monotonic()
-        elif (
-            time.monotonic() - changed >= LIST_SETTLE_S
-            and len(node.get_node_names_and_namespaces()) > 1  # another node is known
-        ):
+        elif list_settled(now, own, time.monotonic() - changed):
             break
     for name, types in sorted(node.get_topic_names_and_types()):
         print(f"{name} [{', '.join(types)}]" if args.show_types else name)
