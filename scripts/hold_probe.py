@@ -30,15 +30,13 @@ class StillWhileHeld:
 
     def __init__(self, inner, after: int):
         self.inner, self.after = inner, after
-        self.env = None
         self.count: np.ndarray | None = None
 
     def reset(self, env_ids: np.ndarray | None = None) -> None:
         self.inner.reset(env_ids)
-        self.env, self.count = None, None
+        self.count = None
 
     def on_step(self, _k: int, env, _action: np.ndarray) -> None:
-        self.env = env
         held = secured_contacts(env.last_contacts.inner_parts)
         self.count = np.where(held, (0 if self.count is None else self.count) + 1, 0)
 
