@@ -333,3 +333,43 @@ def test_training_push_fires_once_when_the_hand_comes_near(specs):
         e.force_start(0, obj=0, kind="normal", motion="static")
     np.testing.assert_array_equal(plain.reset(), pushy.reset())
     assert not np.isfinite(pushy.push_armed).any()
+
+
+def test_training_shake_acts_only_at_the_top_of_the_lift_phase(specs):
+    """p_shake: from the step the wrist reaches LIFT_HEIGHT in the lift phase, SHAKE_FORCE N
+    acts on the object's centre of mass, redrawn every shake_steps steps; none before the top,
+    none in an episode that does not shake, and the auto-reset clears it. Forced starts (the
+    trial runner's) and p_shake 0 draw no shake and keep their random streams."""
+    from grasp_learning.env import shake_steps
+    from grasp_msgs_py.services import SHAKE_FORCE
+    from grasp_sim_node import lift
+
+    cfg = EnvConfig(
+        episode_seconds=0.2, lift_seconds=2.4, p_close_fingers=0.0, p_shallow_grasp=0.0, p_shake=1
+    )
+    env = GraspVecEnv(2, cfg, seed=4, objects=specs)
+    env.force_start(1, obj=0, kind="normal", motion="static")  # forced: no shake
+    env.reset()
+    assert env.shaking.tolist() == [True, False]
+    dt = env.sim.control_dt
+    top = int(np.ceil(lift.LIFT_HEIGHT / (lift.LIFT_SPEED * dt) - 1e-9))
+    forces = []
+    for _ in range(cfg.max_steps + cfg.lift_steps - 1):  # stop before the auto-reset
+        env.step(np.zeros((2, 7)))
+        forces.append(env.sim.dist.shake.copy())
+    forces = np.array(forces)
+    first = cfg.max_steps + top  # the step index (from 0) of the first step at the top
+    assert not forces[:first].any() and not forces[:, 1].any()
+    assert np.linalg.norm(forces[first:, 0], axis=1) == pytest.approx(SHAKE_FORCE)
+    changed = np.flatnonzero((np.diff(forces[first:, 0], axis=0) != 0).any(1)) + 1
+    assert changed.tolist() == list(range(shake_steps(dt), len(forces) - first, shake_steps(dt)))
+    env.step(np.zeros((2, 7)))  # the episode ends: auto-reset
+    assert not env.sim.dist.shake.any()
+    plain = GraspVecEnv(1, EnvConfig(p_close_fingers=0.0, p_shallow_grasp=0.0), seed=5)
+    shaky = GraspVecEnv(1, EnvConfig(p_close_fingers=0.0, p_shallow_grasp=0.0, p_shake=1.0), 5)
+    for e in (plain, shaky):
+        e.force_start(0, obj=0, kind="normal", motion="static")
+    np.testing.assert_array_equal(plain.reset(), shaky.reset())
+    assert not shaky.shaking.any()
+    with pytest.raises(ValueError, match="p_shake"):
+        EnvConfig(p_shake=1.5).validate()

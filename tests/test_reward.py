@@ -141,6 +141,10 @@ def test_carried_pays_for_an_object_that_rises_with_the_hand():
     # an object that rises faster than the hand (tossed) is not paid more than a carried one
     up = reward.carried(np.array([0.02]), np.array([0.03]))
     assert up[0] == 1.0
+    # ... and one that left the hand (fewer links than the lift test's hold) is not carried
+    held = np.array([True, False, True, True, True])
+    t = reward.reward_terms(inputs(5, hand_rise=hand_rise, object_rise=object_rise, held=held))
+    np.testing.assert_allclose(t["carried"], [1.0, 0.0, np.exp(-5.0), 0.0, 0.0])
 
 
 def test_outer_contact_is_minus_one_while_a_back_surface_touches():

@@ -69,6 +69,11 @@ class EnvConfig:
     # trial runner's, services.REACTIVE_SPEED once the hand is within REACTIVE_DISTANCE), a
     # failure to recover from during training (beyond the paper; the trial runner ignores it)
     p_push: float = 0.0
+    # Of the training episodes (with a lift phase): the share whose lift phase shakes the object
+    # once the wrist is at the top, as the shake test does (SHAKE_FORCE at the centre of mass,
+    # direction redrawn on the sphere), so a grasp that would not survive that test loses the
+    # carried term (beyond the paper; the trial runner's starts never shake)
+    p_shake: float = 0.0
     noise_sigma: float = 0.0  # Eq. 7 noise on the raw cloud (m); the paper trains noise-free
     terminate_on_self_collision: bool = True
     terminate_on_ground: bool = True  # the hand touching the ground ends the episode too
@@ -109,7 +114,7 @@ class EnvConfig:
             raise ValueError(
                 f"finger_speed_scale must be positive, not {self.finger_speed_scale!r}"
             )
-        probs = ("p_close_fingers", "p_shallow_grasp", "p_slide", "p_carried", "p_push")
+        probs = ("p_close_fingers", "p_shallow_grasp", "p_slide", "p_carried", "p_push", "p_shake")
         for name in probs:
             if not 0.0 <= getattr(self, name) <= 1.0:
                 raise ValueError(f"{name} must lie in [0, 1], not {getattr(self, name)!r}")

@@ -30,6 +30,8 @@ from grasp_msgs_py.services import (
     CLOSE_FINGERS,
     NORMAL,
     REACTIVE_DISTANCE,
+    SHAKE_FORCE,
+    SHAKE_PERIOD,
     SHALLOW_GRASP,
     SLIDE,
     STATIC,
@@ -46,6 +48,12 @@ from grasp_sim_node.reactive import hand_object_distance, push_vector
 from grasp_sim_node.sim import GraspSim, SimConfig
 
 
+def shake_steps(control_dt: float) -> int:
+    """Control steps between the training shake's redraws: SHAKE_PERIOD rounded to the control
+    period (8 steps, 0.32 s, at 25 Hz; the shake test redraws every 0.3 s)."""
+    return max(1, round(SHAKE_PERIOD / control_dt))
+
+
 @dataclass
 class EpisodeStart:
     """How an episode began (for logs, the trial runner and tests)."""
@@ -53,6 +61,7 @@ class EpisodeStart:
     obj: int
     kind: str  # one of services.INITIAL_STATES
     motion: str  # one of services.MOTIONS
+    shake: bool = False  # its lift phase shakes the object (cfg.p_shake)
 
 
 class GraspVecEnv:
@@ -97,6 +106,8 @@ class GraspVecEnv:
         self._forced: dict[int, dict] = {}
         # each env's training push (cfg.p_push), world frame, until it fires (nan: none armed)
         self.push_armed = np.full((n_envs, 3), np.nan)
+        # each env's episode shakes its object in the lift phase (cfg.p_shake)
+        self.shaking = np.zeros(n_envs, bool)
 
     # ------------------------------------------------------------------ seeding / resets
     def seed(self, seed: int, env_index_offset: int = 0) -> None:
@@ -152,7 +163,11 @@ class GraspVecEnv:
         if cfg.p_push > 0.0 and kind == NORMAL and motion == STATIC and "kind" not in forced:
             if rng.uniform() < cfg.p_push:  # (drawn only when pushes are on: streams unchanged)
                 start.push = push_vector(rng)
-        return EpisodeStart(obj, kind, motion), start
+        shake = False
+        if cfg.p_shake > 0.0 and "kind" not in forced:  # (drawn only when on: streams unchanged)
+            shake = bool(rng.uniform() < cfg.p_shake)
+        shake = bool(forced.get("shake", shake))
+        return EpisodeStart(obj, kind, motion, shake), start
 
     def reset_envs(self, env_ids: np.ndarray) -> np.ndarray:
         """Start new episodes in env_ids; returns their first observations (k, SIZE)."""
@@ -165,6 +180,7 @@ class GraspVecEnv:
                 self.sim, int(e), self.starts[e].obj, start, self.cfg.action
             )
             self.push_armed[e] = np.nan if start.push is None else start.push
+            self.shaking[e] = self.starts[e].shake
         self.perception.set_object_color(self.obj_rgb[[self.starts[e].obj for e in ids]], ids)
         q = self.sim.finger_q()[ids]
         tau = self.sim.finger_tau()[ids] / hand.TAU_MAX
@@ -213,6 +229,7 @@ class GraspVecEnv:
         lifting = self.steps >= self.cfg.max_steps  # the interaction is over: lift phase
         if lifting.any():
             self._lift_command(lifting)
+            self._training_shake(lifting)
             if self.cfg.lift_frozen:  # the lift test's command: rise only, targets held
                 v[lifting] = 0.0
                 f[lifting] = self.last_targets[lifting]
@@ -247,6 +264,7 @@ class GraspVecEnv:
                 object_rise=object_rise,
                 outer_contact=c.outer,
                 relative_speed=relative_speed(sim),
+                held=c.links >= lift.MIN_LINKS,
                 settle_speed=self.cfg.settle_speed,
             )
         )
@@ -289,6 +307,20 @@ class GraspVecEnv:
         dt = sim.control_dt
         done = (self.steps[lifting] - self.cfg.max_steps) * lift.LIFT_SPEED * dt
         sim.vz[lifting] = np.clip((lift.LIFT_HEIGHT - done) / dt, 0.0, lift.LIFT_SPEED)
+
+    def _training_shake(self, lifting: np.ndarray) -> None:
+        """The shake test's force on the objects of the shaking envs in their lift phase once
+        the wrist has risen LIFT_HEIGHT: SHAKE_FORCE N at the centre of mass, its direction
+        drawn uniformly on the sphere (from the env's stream) at the first step at the top and
+        every SHAKE_STEPS steps after. The simulator's reset clears it."""
+        on = lifting & self.shaking
+        if not on.any():
+            return
+        dt = self.sim.control_dt
+        top = int(np.ceil(lift.LIFT_HEIGHT / (lift.LIFT_SPEED * dt) - 1e-9))  # steps of rising
+        held = self.steps - self.cfg.max_steps - top  # steps since the wrist reached the top
+        for e in np.flatnonzero(on & (held >= 0) & (held % shake_steps(dt) == 0)):
+            self.sim.dist.shake[e] = SHAKE_FORCE * lift.random_unit(self.rngs[e], 1)[0]
 
     def step(self, action: np.ndarray):
         """Returns obs (E, SIZE) float32, reward (E,), terminated (E,), truncated (E,), infos.

@@ -62,16 +62,23 @@ class RewardInputs:
     object_rise: np.ndarray | None = None  # (E,) m the object's centre of mass rose meanwhile
     outer_contact: np.ndarray | None = None  # (E,) bool, a finger's or the palm's back touches
     relative_speed: np.ndarray | None = None  # (E,) m/s, the object's speed relative to the hand
+    held: np.ndarray | None = None  # (E,) bool, it touches as many hand links as the lift test asks
     settle_speed: float = SETTLE_SPEED  # m/s, the settled term's speed scale
 
 
-def carried(hand_rise: np.ndarray | None, object_rise: np.ndarray | None) -> np.ndarray:
+def carried(
+    hand_rise: np.ndarray | None, object_rise: np.ndarray | None, held: np.ndarray | None = None
+) -> np.ndarray:
     """exp(-lag / CARRY_LAG), lag = how far the object stays behind the rising hand; 0 before
-    the hand has risen CARRY_MIN_RISE and outside a lift phase (nan rise)."""
+    the hand has risen CARRY_MIN_RISE, outside a lift phase (nan rise) and, where `held` is
+    given, while the object does not touch the hand as the lift test's hold requires (a
+    shaken light object can fly off upwards: lag 0, but not carried)."""
     if hand_rise is None or object_rise is None:
         raise ValueError("the carried term needs hand_rise and object_rise")
     with np.errstate(invalid="ignore"):
         on = hand_rise >= CARRY_MIN_RISE  # nan compares False
+    if held is not None:
+        on &= held
     lag = np.clip(np.nan_to_num(hand_rise - object_rise), 0.0, None)
     return np.where(on, np.exp(-lag / CARRY_LAG), 0.0)
 
@@ -184,7 +191,9 @@ def reward_terms(x: RewardInputs) -> dict[str, np.ndarray]:
         "approach": np.where(seen, np.exp(-x.d.mean(1) / APPROACH_LENGTH), 0.0),
         # extra: the lift phase's check that the grasp carries the object off the ground
         "carried": (
-            np.zeros(len(seen)) if x.hand_rise is None else carried(x.hand_rise, x.object_rise)
+            np.zeros(len(seen))
+            if x.hand_rise is None
+            else carried(x.hand_rise, x.object_rise, x.held)
         ),
         # extra: -1 while the back of a finger or of the palm touches the object (what the
         # trial runner counts as a collision while reopening)
