@@ -371,5 +371,8 @@ def test_training_shake_acts_only_at_the_top_of_the_lift_phase(specs):
         e.force_start(0, obj=0, kind="normal", motion="static")
     np.testing.assert_array_equal(plain.reset(), shaky.reset())
     assert not shaky.shaking.any()
+    plain.set_env_values({"p_shake": 1.0})  # a schedule's value (env.p_shake) from the next reset
+    plain.reset()
+    assert plain.shaking.all()
     with pytest.raises(ValueError, match="p_shake"):
         EnvConfig(p_shake=1.5).validate()

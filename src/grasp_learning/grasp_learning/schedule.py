@@ -32,6 +32,7 @@ ENV_KEYS = (
     "p_slide",
     "p_carried",
     "p_push",
+    "p_shake",
     "noise_sigma",
     "finger_speed_scale",
 )
