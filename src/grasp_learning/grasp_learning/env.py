@@ -312,7 +312,7 @@ class GraspVecEnv:
         """The shake test's force on the objects of the shaking envs in their lift phase once
         the wrist has risen LIFT_HEIGHT: SHAKE_FORCE N at the centre of mass, its direction
         drawn uniformly on the sphere (from the env's stream) at the first step at the top and
-        every SHAKE_STEPS steps after. The simulator's reset clears it."""
+        every `shake_steps` steps after. The simulator's reset clears it."""
         on = lifting & self.shaking
         if not on.any():
             return
