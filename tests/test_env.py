@@ -376,3 +376,28 @@ def test_training_shake_acts_only_at_the_top_of_the_lift_phase(specs):
     assert plain.shaking.all()
     with pytest.raises(ValueError, match="p_shake"):
         EnvConfig(p_shake=1.5).validate()
+
+
+def test_extra_objects_are_drawn_only_in_their_share_of_the_episodes():
+    """extra_objects load with the objects but are drawn in p_extra_objects of the episodes
+    (schedulable as env.p_extra_objects); at 0 the draws equal a run without extras, and
+    objects given to the env (the trial runner's one) replace both lists."""
+    plain = GraspVecEnv(1, EnvConfig(objects=("cube",)), seed=3)
+    cfg = EnvConfig.from_dict({"objects": ["cube"], "extra_objects": ["013_apple", "cube@1.25"]})
+    env = GraspVecEnv(1, cfg, seed=3)
+    assert [s.name for s in env.specs] == ["cube", "013_apple", "cube@1.25"]
+    for _ in range(20):
+        a, b = plain.draw_start(0), env.draw_start(0)
+        assert a[0] == b[0] and a[0].obj == 0
+        np.testing.assert_array_equal(a[1].obj_xy, b[1].obj_xy)
+    env.set_env_values({"p_extra_objects": 1.0})
+    assert {env.draw_start(0)[0].obj for _ in range(30)} == {1, 2}
+    env.set_env_values({"p_extra_objects": 0.5})
+    assert {env.draw_start(0)[0].obj for _ in range(40)} == {0, 1, 2}
+    env.force_start(0, obj=0)
+    assert env.draw_start(0)[0].obj == 0
+    cfg.p_extra_objects = 1.0
+    one = GraspVecEnv(1, cfg, objects=plain.specs)
+    assert len(one.specs) == 1 and {one.draw_start(0)[0].obj for _ in range(10)} == {0}
+    with pytest.raises(ValueError, match="p_extra_objects"):
+        EnvConfig(p_extra_objects=0.5).validate()

@@ -59,6 +59,12 @@ class EnvConfig:
     # policy moves at (exp(-6) at 0.3 m/s for 5 cm/s), a broader one leaves a gradient there
     settle_speed: float = SETTLE_SPEED
     objects: tuple[str, ...] = ("cube", "005_tomato_soup_can", "006_mustard_bottle", "013_apple")
+    # More objects (stretched copies, say), loaded with `objects` but drawn only in the share
+    # p_extra_objects of the episodes, uniformly among themselves; the rest draw from `objects`.
+    # A schedule (env.p_extra_objects) can add the variety once grasping is learned: from the
+    # start, more objects slowed the first grasps (docs/design_notes.md, ninth session).
+    extra_objects: tuple[str, ...] = ()
+    p_extra_objects: float = 0.0
     # Start kinds (probabilities; the rest are normal random starts): paper section III-F.
     p_close_fingers: float = 0.15
     p_shallow_grasp: float = 0.15
@@ -114,7 +120,15 @@ class EnvConfig:
             raise ValueError(
                 f"finger_speed_scale must be positive, not {self.finger_speed_scale!r}"
             )
-        probs = ("p_close_fingers", "p_shallow_grasp", "p_slide", "p_carried", "p_push", "p_shake")
+        probs = (
+            "p_close_fingers",
+            "p_shallow_grasp",
+            "p_slide",
+            "p_carried",
+            "p_push",
+            "p_shake",
+            "p_extra_objects",
+        )
         for name in probs:
             if not 0.0 <= getattr(self, name) <= 1.0:
                 raise ValueError(f"{name} must lie in [0, 1], not {getattr(self, name)!r}")
@@ -126,6 +140,8 @@ class EnvConfig:
             raise ValueError(f"noise_sigma must be >= 0, not {self.noise_sigma!r}")
         if not self.objects:
             raise ValueError("objects must name at least one object")
+        if self.p_extra_objects > 0.0 and not self.extra_objects:
+            raise ValueError("p_extra_objects > 0 needs extra_objects to draw from")
         if not isinstance(self.nthread, int) or self.nthread < 1:
             raise ValueError(f"nthread must be a positive integer, not {self.nthread!r}")
 
@@ -138,8 +154,9 @@ class EnvConfig:
             raise ValueError(f"unknown environment config keys: {sorted(unknown)}")
         if "action" in d and isinstance(d["action"], dict):
             d["action"] = ActionScale(**d["action"])
-        if "objects" in d:
-            d["objects"] = tuple(d["objects"])
+        for key in ("objects", "extra_objects"):
+            if key in d:
+                d[key] = tuple(d[key])
         if "reward_scales" in d:
             scales = {**PAPER_REWARD_SCALES, **EXTRA_REWARD_SCALES}
             bad = set(d["reward_scales"]) - set(scales)

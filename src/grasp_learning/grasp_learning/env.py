@@ -79,9 +79,10 @@ class GraspVecEnv:
     ):
         self.cfg = config or default_config()
         self.n_envs = n_envs
-        self.specs = (
-            objects if objects is not None else [objmod.load_object(n) for n in self.cfg.objects]
-        )
+        # objects given (the trial runner's one object) replace the config's and its extras
+        names = self.cfg.objects + self.cfg.extra_objects
+        self.specs = objects if objects is not None else [objmod.load_object(n) for n in names]
+        self.n_main = len(objects) if objects is not None else len(self.cfg.objects)
         self.sim = GraspSim(
             self.specs, n_envs, SimConfig(n_substeps=self.cfg.n_substeps, nthread=self.cfg.nthread)
         )
@@ -142,7 +143,14 @@ class GraspVecEnv:
         rng = self.rngs[env]
         forced = self._forced.pop(env, {})
         cfg = self.cfg
-        obj = forced.get("obj", int(rng.integers(len(self.specs))))
+        n_extra = len(self.specs) - self.n_main
+        # (the extras' share is drawn only when they are on: streams unchanged; the object is
+        # drawn even where a forced one replaces it, as it always was)
+        if n_extra and cfg.p_extra_objects > 0.0 and rng.uniform() < cfg.p_extra_objects:
+            obj = self.n_main + int(rng.integers(n_extra))
+        else:
+            obj = int(rng.integers(self.n_main))
+        obj = forced.get("obj", obj)
         u = rng.uniform()
         if u < cfg.p_close_fingers:
             kind = CLOSE_FINGERS

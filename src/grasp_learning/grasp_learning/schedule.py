@@ -33,6 +33,7 @@ ENV_KEYS = (
     "p_carried",
     "p_push",
     "p_shake",
+    "p_extra_objects",
     "noise_sigma",
     "finger_speed_scale",
 )
