@@ -49,6 +49,8 @@ def test_schedule_curves_and_their_errors():
         ({"learning_rate": []}, "non-empty"),
         ({"ent_coef": [[0, "x"]]}, "pair"),
         ({"ent_coef": {"points": [[0, 0.0]], "interp": "cubic"}}, "interp"),
+        ({"batch_size": [[0, 64], [10, 32]]}, "interp must be 'step'"),
+        ({"n_epochs": [[0, 2.5]]}, "positive integers"),
     ]
     for spec, words in bad:
         with pytest.raises(ValueError, match=words):
@@ -67,6 +69,7 @@ def test_bad_recipe_values_name_the_file_and_the_field(tmp_path):
         ({"demo": {"still_while_held": "yes"}}, "still_while_held"),
         ({"demo_at": -1}, "demo_at"),
         ({"env": {"settle_speed": 0.0}}, "settle_speed"),
+        ({"schedule": {"batch_size": [[0, 48]]}}, "batch_size 48 must divide"),
     ):
         d = json.loads(SMOKE.read_text())
         d.update(patch)
@@ -87,9 +90,12 @@ def test_scheduled_values_reach_the_running_envs_and_survive_resume(tmp_path):
         "env.reward_scales.approach": [[0, 0.0], [128, 1.0]],
         "env.finger_speed_scale": [[0, 4.0], [128, 1.0]],  # read back from the simulators
         "learning_rate": [[0, 1e-3], [256, 1e-4]],
+        "batch_size": {"points": [[0, 64], [128, 32]], "interp": "step"},  # SB3's own fields
+        "n_epochs": {"points": [[0, 2], [192, 3]], "interp": "step"},
     }
     run = tmp_path / "run"
     out = train(cfg, run)
+    assert (out["model"].batch_size, out["model"].n_epochs) == (64, 2)
     assert [(r["steps"], r["sched/env.p_close_fingers"]) for r in _rows(run)] == [
         ("64", "0.0"),
         ("128", "0.5"),
@@ -106,6 +112,8 @@ def test_scheduled_values_reach_the_running_envs_and_survive_resume(tmp_path):
     assert [float(r["sched/env.reward_scales.approach"]) for r in rows[2:]] == [1.0, 1.0]
     assert [float(r["sched/env.p_close_fingers"]) for r in rows[2:]] == [0.5, 0.5]
     assert [float(r["sched/env.finger_speed_scale"]) for r in rows[2:]] == [1.0, 1.0]
+    assert [float(r["sched/batch_size"]) for r in rows] == [64, 64, 32, 32]
+    assert (out["model"].batch_size, out["model"].n_epochs) == (32, 3)
     lr = out["model"].policy.optimizer.param_groups[0]["lr"]
     assert lr == pytest.approx(1e-4)  # the update at 256 steps: the schedule's end
 

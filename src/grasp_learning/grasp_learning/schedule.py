@@ -24,7 +24,9 @@ from dataclasses import dataclass
 from grasp_learning.config import EXTRA_REWARD_SCALES, PAPER_REWARD_SCALES, EnvConfig
 
 # trainer values a schedule may drive (TrainConfig fields)
-TRAINER_KEYS = ("learning_rate", "ent_coef", "clip_range")
+TRAINER_KEYS = ("learning_rate", "ent_coef", "clip_range", "batch_size", "n_epochs")
+# trainer values that count things: whole numbers, changed in steps (interp "step")
+INTEGER_KEYS = ("batch_size", "n_epochs")
 # environment values read at every step or reset (EnvConfig fields)
 ENV_KEYS = (
     "p_close_fingers",
@@ -100,6 +102,11 @@ def _curve(key: str, spec) -> Curve:
         v <= lo for v in values
     ):
         raise ValueError(f"schedule {key!r}: values must be positive, got {values}")
+    if key in INTEGER_KEYS:
+        if any(v < 1 or v != int(v) for v in values):
+            raise ValueError(f"schedule {key!r}: values must be positive integers, got {values}")
+        if len(values) > 1 and interp != "step":
+            raise ValueError(f"schedule {key!r}: a count changes in steps: interp must be 'step'")
     if key in ("ent_coef", "env.noise_sigma") and any(v < lo for v in values):
         raise ValueError(f"schedule {key!r}: values must be >= 0, got {values}")
     return Curve(tuple(steps), tuple(values), interp)
@@ -130,6 +137,11 @@ class Schedule:
         """The environment's scheduled values at `step`, keyed as `set_env_values` takes them
         (without the "env." prefix)."""
         return {k[4:]: v for k, v in self.values(step).items() if k.startswith("env.")}
+
+    def levels(self, key: str) -> tuple[float, ...]:
+        """Every value `key`'s curve takes at its points (none when it is not scheduled)."""
+        c = self.curves.get(key)
+        return () if c is None else c.values
 
     def value(self, key: str, step: float, default: float) -> float:
         c = self.curves.get(key)

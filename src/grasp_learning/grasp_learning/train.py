@@ -110,7 +110,8 @@ class TrainConfig:
     """threads of the PPO update"""
     schedule: dict = field(default_factory=dict)
     """values as functions of the env step (`grasp_learning.schedule`): learning_rate,
-    ent_coef, clip_range, env.p_*, env.noise_sigma, env.reward_scales.<term>"""
+    ent_coef, clip_range, batch_size, n_epochs, env.p_*, env.noise_sigma,
+    env.reward_scales.<term>"""
     env: EnvConfig = field(default_factory=default_config)
     """the environment (reward scales, key initial states, ...)"""
 
@@ -123,11 +124,13 @@ class TrainConfig:
                 raise ValueError(f"{name} must be a positive integer, not {v!r}")
         if self.n_envs % self.n_workers:
             raise ValueError(f"n_envs {self.n_envs} must be a multiple of n_workers")
-        if (self.n_envs * self.n_steps) % self.batch_size:
-            raise ValueError(
-                f"batch_size {self.batch_size} must divide a rollout of n_envs * n_steps = "
-                f"{self.n_envs * self.n_steps} transitions"
-            )
+        sizes = [self.batch_size, *Schedule(self.schedule).levels("batch_size")]
+        for size in sizes:
+            if (self.n_envs * self.n_steps) % int(size):
+                raise ValueError(
+                    f"batch_size {int(size)} must divide a rollout of n_envs * n_steps = "
+                    f"{self.n_envs * self.n_steps} transitions"
+                )
         for name in ("learning_rate", "clip_range", "clip_obs"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"{name} must be positive, not {getattr(self, name)!r}")
@@ -444,6 +447,9 @@ def train(
         """Set the scheduled values for the coming rollout; returns what the envs now use."""
         n = model.num_timesteps
         model.ent_coef = sched.value("ent_coef", n, cfg.ent_coef)
+        # SB3's update reads both afresh each time: the minibatch size and the passes over a rollout
+        model.batch_size = int(sched.value("batch_size", n, cfg.batch_size))
+        model.n_epochs = int(sched.value("n_epochs", n, cfg.n_epochs))
         if not env_keys:
             return {}
         raw_env.set_env_values(sched.env_values(n))
