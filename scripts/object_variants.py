@@ -4,7 +4,7 @@ Each axis of a training object is scaled by a factor drawn log-uniformly (width 
 0.6-1.5, height in 0.6-2.6; in about a third of the copies the depth takes the width's factor),
 and a copy is kept where the hand can wrap it: its narrower side 4.5-10.5 cm, its wider side at
 most 13 cm, its height 5-27 cm (the unseen YCB set spans 4.9-10.4 cm and 6.7-26.9 cm). The
-32 copies a recipe candidate tried (docs/design_notes.md, ninth session) are
+32 copies a recipe candidate tried (docs/design_notes.md, "The candidates") are
 
     python scripts/object_variants.py --per-object 8 --seed 0
 """

@@ -61,8 +61,8 @@ class EnvConfig:
     objects: tuple[str, ...] = ("cube", "005_tomato_soup_can", "006_mustard_bottle", "013_apple")
     # More objects (stretched copies, say), loaded with `objects` but drawn only in the share
     # p_extra_objects of the episodes, uniformly among themselves; the rest draw from `objects`.
-    # A schedule (env.p_extra_objects) can add the variety once grasping is learned: from the
-    # start, more objects slowed the first grasps (docs/design_notes.md, ninth session).
+    # A schedule (env.p_extra_objects) can add the variety once grasping is learned (a run with
+    # 32 more objects and a training shake from the start stalled: docs/design_notes.md).
     extra_objects: tuple[str, ...] = ()
     p_extra_objects: float = 0.0
     # Start kinds (probabilities; the rest are normal random starts): paper section III-F.
