@@ -24,7 +24,7 @@ from grasp_msgs_py import actions
 from grasp_policy_node.policy import LearnedPolicy, read_card
 from grasp_sim_node import objects as objmod
 
-FINGER_ACTIONS = {"f1": 4, "f2": 5, "f3": 6}  # indices into actions.ACTION_NAMES
+FINGER_ACTIONS = {f: actions.ACTION_NAMES.index(f) for f in ("f1", "f2", "f3")}  # flexion
 
 
 class CloseAtTheEnd:
@@ -77,7 +77,6 @@ def main(argv: list[str] | None = None) -> int:
     from_step = max(0, cfg.max_steps - round(args.last / cfg.control_dt))
     policy = LearnedPolicy(args.model)
     idx = [FINGER_ACTIONS[f] for f in fingers]
-    assert all(actions.ACTION_NAMES[i] == f for i, f in zip(idx, fingers, strict=True))
     indices = range(args.first_trial, args.first_trial + args.trials)
     labels = ("policy", f"{'+'.join(fingers)} closed")
     totals = {(label, t): 0 for label in labels for t in tests}
