@@ -33,6 +33,17 @@ EXTRA_REWARD_SCALES = {
     "outer_contact": 0.0,  # -1 while the back of a finger or of the palm touches the object
 }
 
+# EnvConfig's probability fields (validated in [0, 1]; schedulable as env.<name>)
+PROBABILITIES = (
+    "p_close_fingers",
+    "p_shallow_grasp",
+    "p_slide",
+    "p_carried",
+    "p_push",
+    "p_shake",
+    "p_extra_objects",
+)
+
 
 @dataclass
 class EnvConfig:
@@ -120,16 +131,7 @@ class EnvConfig:
             raise ValueError(
                 f"finger_speed_scale must be positive, not {self.finger_speed_scale!r}"
             )
-        probs = (
-            "p_close_fingers",
-            "p_shallow_grasp",
-            "p_slide",
-            "p_carried",
-            "p_push",
-            "p_shake",
-            "p_extra_objects",
-        )
-        for name in probs:
+        for name in PROBABILITIES:
             if not 0.0 <= getattr(self, name) <= 1.0:
                 raise ValueError(f"{name} must lie in [0, 1], not {getattr(self, name)!r}")
         if self.p_close_fingers + self.p_shallow_grasp > 1.0 + 1e-9:

@@ -21,24 +21,19 @@ import dataclasses
 import math
 from dataclasses import dataclass
 
-from grasp_learning.config import EXTRA_REWARD_SCALES, PAPER_REWARD_SCALES, EnvConfig
+from grasp_learning.config import (
+    EXTRA_REWARD_SCALES,
+    PAPER_REWARD_SCALES,
+    PROBABILITIES,
+    EnvConfig,
+)
 
 # trainer values a schedule may drive (TrainConfig fields)
 TRAINER_KEYS = ("learning_rate", "ent_coef", "clip_range", "batch_size", "n_epochs")
 # trainer values that count things: whole numbers, changed in steps (interp "step")
 INTEGER_KEYS = ("batch_size", "n_epochs")
 # environment values read at every step or reset (EnvConfig fields)
-ENV_KEYS = (
-    "p_close_fingers",
-    "p_shallow_grasp",
-    "p_slide",
-    "p_carried",
-    "p_push",
-    "p_shake",
-    "p_extra_objects",
-    "noise_sigma",
-    "finger_speed_scale",
-)
+ENV_KEYS = (*PROBABILITIES, "noise_sigma", "finger_speed_scale")
 REWARD_PREFIX = "env.reward_scales."
 
 
