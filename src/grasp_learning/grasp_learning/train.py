@@ -124,7 +124,8 @@ class TrainConfig:
                 raise ValueError(f"{name} must be a positive integer, not {v!r}")
         if self.n_envs % self.n_workers:
             raise ValueError(f"n_envs {self.n_envs} must be a multiple of n_workers")
-        sizes = [self.batch_size, *Schedule(self.schedule).levels("batch_size")]
+        sched = Schedule(self.schedule)  # (its own errors first: the batch sizes read it)
+        sizes = [self.batch_size, *sched.levels("batch_size")]
         for size in sizes:
             if (self.n_envs * self.n_steps) % int(size):
                 raise ValueError(
@@ -152,7 +153,6 @@ class TrainConfig:
         if not isinstance(self.demo_at, int) or isinstance(self.demo_at, bool) or self.demo_at < 0:
             raise ValueError(f"demo_at must be an env step >= 0, not {self.demo_at!r}")
         demo_config(self)
-        Schedule(self.schedule)
         self.env.validate()
 
     @classmethod
