@@ -277,13 +277,15 @@ def test_key_starts_hand_over_the_held_pose_to_the_policy(specs):
     np.testing.assert_allclose(f, want)
 
 
-def test_parallel_workers_give_the_same_episodes():
+@pytest.mark.parametrize("privileged", [False, True])
+def test_parallel_workers_give_the_same_episodes(privileged):
     from grasp_learning.parallel_env import ParallelVecEnv
 
-    cfg = EnvConfig(objects=("cube", "013_apple"))
+    cfg = EnvConfig(objects=("cube", "013_apple"), privileged_state=privileged)
     par = ParallelVecEnv(2, cfg, seed=6, n_workers=2)
     try:
         one = GraspVecEnv(2, cfg, seed=6)
+        assert par.observation_space.shape == one.observation_space.shape
         np.testing.assert_array_equal(par.reset(), one.reset())
         a = np.random.default_rng(1).uniform(-0.3, 0.3, (2, 7))
         for _ in range(3):

@@ -91,6 +91,10 @@ class EnvConfig:
     # direction redrawn on the sphere), so a grasp that would not survive that test loses the
     # carried term (beyond the paper; the trial runner's starts never shake)
     p_shake: float = 0.0
+    # Append the privileged state (`grasp_learning.privileged`: true object pose and velocity,
+    # contacts, the episode clock) to each observation for an asymmetric critic; the actor, the
+    # exported policy and the trial runner see S alone (beyond the paper; off there)
+    privileged_state: bool = False
     noise_sigma: float = 0.0  # Eq. 7 noise on the raw cloud (m); the paper trains noise-free
     terminate_on_self_collision: bool = True
     terminate_on_ground: bool = True  # the hand touching the ground ends the episode too
@@ -144,6 +148,8 @@ class EnvConfig:
             raise ValueError("objects must name at least one object")
         if self.p_extra_objects > 0.0 and not self.extra_objects:
             raise ValueError("p_extra_objects > 0 needs extra_objects to draw from")
+        if not isinstance(self.privileged_state, bool):
+            raise ValueError(f"privileged_state must be a bool, not {self.privileged_state!r}")
         if not isinstance(self.nthread, int) or self.nthread < 1:
             raise ValueError(f"nthread must be a positive integer, not {self.nthread!r}")
 

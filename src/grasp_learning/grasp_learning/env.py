@@ -22,9 +22,9 @@ from dataclasses import dataclass
 import gymnasium as gym
 import numpy as np
 
-from grasp_learning import reward, schedule
+from grasp_learning import privileged, reward, schedule
 from grasp_learning.config import EnvConfig, default_config
-from grasp_msgs_py import actions, hand, obs_layout
+from grasp_msgs_py import actions, hand
 from grasp_msgs_py.services import (
     CARRIED,
     CLOSE_FINGERS,
@@ -89,16 +89,19 @@ class GraspVecEnv:
         if self.cfg.finger_speed_scale != 1.0:
             self.sim.set_finger_speed_scale(self.cfg.finger_speed_scale)
         self.obj_rgb = np.array([rgb8(s.rgba) for s in self.specs])
+        self.obj_half = privileged.half_sizes(self.specs)
+        self.obj_mass = np.array([s.mass for s in self.specs])
         self.perception = Perception(n_envs, self.obj_rgb[np.zeros(n_envs, int)])
         self.filter = ActionFilter(n_envs, self.cfg.action_cutoff_hz)
         self.seed(seed, env_index_offset)
-        self.observation_space = gym.spaces.Box(-np.inf, np.inf, (obs_layout.SIZE,), np.float32)
+        size = privileged.observation_size(self.cfg.privileged_state)
+        self.observation_space = gym.spaces.Box(-np.inf, np.inf, (size,), np.float32)
         self.action_space = gym.spaces.Box(-1.0, 1.0, (actions.ACTION_SIZE,), np.float32)
         self.steps = np.zeros(n_envs, np.int64)
         self.returns = np.zeros(n_envs)
         self.starts: list[EpisodeStart] = [EpisodeStart(0, NORMAL, STATIC)] * n_envs
         self.last: PerceptionResult | None = None
-        self.obs = np.zeros((n_envs, obs_layout.SIZE), np.float32)
+        self.obs = np.zeros((n_envs, size), np.float32)
         # wrist z and object centre-of-mass z when each env's lift phase began (nan: not begun)
         self.lift_ref = np.full((n_envs, 2), np.nan)
         # each env's finger targets of its last interaction step (held in a frozen lift phase)
@@ -197,7 +200,7 @@ class GraspVecEnv:
         self.returns[ids] = 0.0
         self.lift_ref[ids] = np.nan
         res = self._perceive(ids)
-        self.obs[ids] = res.obs
+        self.obs[ids] = self._observation(res.obs, ids, self.sim.contacts())
         return self.obs[ids].copy()
 
     def reset(self) -> np.ndarray:
@@ -285,9 +288,27 @@ class GraspVecEnv:
             terminated |= c.ground
         truncated = (self.steps >= self.cfg.max_steps + self.cfg.lift_steps) & ~terminated
         self.last, self.last_contacts = res, c
-        self.obs = res.obs.astype(np.float32)
+        self.obs = self._observation(res.obs, np.arange(self.n_envs), c)
         self._training_pushes(res, ~lifting)
         return self.obs.copy(), rew, terminated, truncated, terms, c
+
+    def _observation(self, s: np.ndarray, ids: np.ndarray, c) -> np.ndarray:
+        """The observations of envs `ids`: the state S (k, obs_layout.SIZE), then the privileged
+        block if the config asks for it (contacts `c` of all envs)."""
+        s = np.asarray(s, np.float32)
+        if not self.cfg.privileged_state:
+            return s
+        obj = np.array([self.starts[e].obj for e in range(self.n_envs)])
+        p = privileged.privileged_state(
+            self.sim,
+            c,
+            self.obj_half[obj],
+            self.obj_mass[obj],
+            self.steps,
+            self.cfg.max_steps,
+            [st.kind for st in self.starts],
+        )
+        return np.concatenate([s, p[ids]], axis=1)
 
     def _training_pushes(self, res: PerceptionResult, interacting: np.ndarray) -> None:
         """Fire each armed training push whose hand is within REACTIVE_DISTANCE of the object

@@ -67,14 +67,15 @@ def parse_tasks(text: str) -> list[str]:
 
 def load_env_config(path: str | None, card: dict | None) -> EnvConfig:
     """--config (an experiment file's "env" section, or a bare env dict), else the model
-    card's training env (a learned policy runs in the env it was trained in), else default."""
+    card's training env (a learned policy runs in the env it was trained in), else default;
+    without the privileged block either way (a policy reads S alone)."""
     if path is not None:
         d = json.loads(Path(path).read_text())
         d = d.get("env", {} if any(k in d for k in ("total_timesteps", "seed")) else d)
         d.pop("comment", None)
-        return EnvConfig.from_dict(d)
-    env = ((card or {}).get("config") or {}).get("env")
-    return EnvConfig.from_dict(env) if env else default_config()
+    else:
+        d = ((card or {}).get("config") or {}).get("env") or default_config().to_dict()
+    return EnvConfig.from_dict({**d, "privileged_state": False})
 
 
 def make_policy(kind: str, model: str, cfg: EnvConfig):

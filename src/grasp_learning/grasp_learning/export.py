@@ -32,8 +32,10 @@ def actor_tensors(model, obs_mean: np.ndarray, obs_var: np.ndarray) -> dict[str,
     for name, layer in actor_layers(model).items():
         out[f"{name}.weight"] = layer.weight.detach().cpu().float().contiguous()
         out[f"{name}.bias"] = layer.bias.detach().cpu().float().contiguous()
-    out["obs_rms.mean"] = torch.as_tensor(np.asarray(obs_mean, dtype=np.float64))
-    out["obs_rms.var"] = torch.as_tensor(np.asarray(obs_var, dtype=np.float64))
+    # the statistics of S (an asymmetric critic's privileged entries follow it; the actor's not)
+    n = obs_layout.SIZE
+    out["obs_rms.mean"] = torch.as_tensor(np.asarray(obs_mean, dtype=np.float64)[:n])
+    out["obs_rms.var"] = torch.as_tensor(np.asarray(obs_var, dtype=np.float64)[:n])
     return out
 
 
@@ -53,8 +55,9 @@ def load_actor(model, venv, model_dir: str | Path) -> None:
                         f"{tuple(src.shape)}, the model {tuple(dst.shape)}"
                     )
                 dst.copy_(src)
-    venv.obs_rms.mean = w["obs_rms.mean"].numpy().astype(np.float64)
-    venv.obs_rms.var = w["obs_rms.var"].numpy().astype(np.float64)
+    n = obs_layout.SIZE  # S's statistics; a privileged block's stay the venv's
+    venv.obs_rms.mean[:n] = w["obs_rms.mean"].numpy().astype(np.float64)
+    venv.obs_rms.var[:n] = w["obs_rms.var"].numpy().astype(np.float64)
 
 
 def git_commit() -> str:

@@ -15,9 +15,10 @@ from multiprocessing.connection import Connection
 import gymnasium as gym
 import numpy as np
 
+from grasp_learning import privileged
 from grasp_learning.config import EnvConfig
 from grasp_learning.env import GraspVecEnv
-from grasp_msgs_py import actions, obs_layout
+from grasp_msgs_py import actions
 
 
 def _worker(conn: Connection, n: int, cfg: EnvConfig, seed: int, offset: int) -> None:
@@ -71,7 +72,8 @@ class ParallelVecEnv:
             child.close()
             self.conns.append(parent)
             self.procs.append(p)
-        self.observation_space = gym.spaces.Box(-np.inf, np.inf, (obs_layout.SIZE,), np.float32)
+        size = privileged.observation_size(config.privileged_state)
+        self.observation_space = gym.spaces.Box(-np.inf, np.inf, (size,), np.float32)
         self.action_space = gym.spaces.Box(-1.0, 1.0, (actions.ACTION_SIZE,), np.float32)
         self._split = np.cumsum([per] * n_workers)[:-1]
 

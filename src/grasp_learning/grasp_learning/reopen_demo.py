@@ -265,6 +265,7 @@ def run(model_dir: Path, env_cfg, out: Path, dc: DemoConfig, log=print, stop=Non
     cfg = copy.deepcopy(env_cfg)
     cfg.p_close_fingers = dc.p_close_fingers
     cfg.p_carried = dc.p_carried
+    cfg.privileged_state = False  # the actor's state S alone
     env = GraspVecEnv(dc.n_envs, cfg, seed=dc.seed)
     rng = np.random.default_rng(dc.seed)
     data: list[tuple] = []

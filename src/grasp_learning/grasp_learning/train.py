@@ -191,8 +191,11 @@ class TrainConfig:
 def make_model(cfg: TrainConfig, venv):
     from stable_baselines3 import PPO
 
+    from grasp_learning.asymmetric import AsymmetricPolicy
+
     return PPO(
-        "MlpPolicy",
+        # with the env's privileged block the critic reads it and the actor S alone
+        AsymmetricPolicy if cfg.env.privileged_state else "MlpPolicy",
         venv,
         learning_rate=cfg.learning_rate,
         n_steps=cfg.n_steps,

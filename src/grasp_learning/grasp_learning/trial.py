@@ -174,8 +174,13 @@ def run_trials(
         raise ValueError(f"unknown test {test!r}: lift or shake")
     indices = list(indices)
     n = len(indices)
+    # the policies see S alone: a training config's privileged block is for its critic
     cfg = EnvConfig.from_dict(
-        {**(config or default_config()).to_dict(), "noise_sigma": NOISE_SIGMA if noise else 0.0}
+        {
+            **(config or default_config()).to_dict(),
+            "noise_sigma": NOISE_SIGMA if noise else 0.0,
+            "privileged_state": False,
+        }
     )
     env = GraspVecEnv(n, cfg, objects=[spec])
     seeds = prepare_trials(env, spec.name, task, indices)

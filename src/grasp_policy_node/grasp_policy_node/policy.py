@@ -180,7 +180,13 @@ class LearnedPolicy:
 
     @torch.no_grad()
     def __call__(self, obs: np.ndarray) -> np.ndarray:
-        obs = np.asarray(obs, dtype=np.float64).reshape(-1, obs_layout.SIZE)
+        obs = np.asarray(obs, dtype=np.float64)
+        if obs.shape[-1:] != (obs_layout.SIZE,):  # (a longer vector would reshape into rows)
+            raise ValueError(
+                f"observations must have {obs_layout.SIZE} entries (obs_layout "
+                f"{obs_layout.VERSION}), not shape {obs.shape}"
+            )
+        obs = obs.reshape(-1, obs_layout.SIZE)
         x = torch.as_tensor(self.normalize(obs), dtype=torch.float32)
         out = self.actor(x).numpy().astype(np.float64)
         if not np.isfinite(out).all():  # cannot happen with the checked weights: never hide it
