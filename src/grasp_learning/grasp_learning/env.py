@@ -295,7 +295,7 @@ class GraspVecEnv:
     def _observation(self, s: np.ndarray, ids: np.ndarray, c) -> np.ndarray:
         """The observations of envs `ids`: the state S (k, obs_layout.SIZE), then the privileged
         block if the config asks for it (contacts `c` of all envs)."""
-        s = np.asarray(s, np.float32)
+        s = np.asarray(s).astype(np.float32)  # a copy: never a view of perception's arrays
         if not self.cfg.privileged_state:
             return s
         obj = np.array([self.starts[e].obj for e in range(self.n_envs)])
