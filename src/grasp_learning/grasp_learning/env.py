@@ -8,6 +8,8 @@ single env with `env_index=i` repeats exactly what environment i of a vector env
 One step: filter the action -> PD targets -> 20 substeps of MuJoCo -> ray-cast both cameras ->
 perception (Eq. 7 noise, colour segmentation, dense cloud, key points, d/V, 32 points) ->
 reward terms from those same products -> termination (self-collision, hand on the ground).
+With `privileged_state` each observation carries, after S, the simulator's state for an
+asymmetric critic (`grasp_learning.privileged`).
 With `lift_seconds` > 0 a training episode ends with a lift phase: the wrist rises as in the
 lift test, and the `carried` term checks the object comes along. The policy keeps acting there,
 or with `lift_frozen` its actions are ignored and the last interaction targets held, as in the
