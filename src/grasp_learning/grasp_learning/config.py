@@ -40,6 +40,7 @@ PROBABILITIES = (
     "p_slide",
     "p_carried",
     "p_push",
+    "p_lying",
     "p_shake",
     "p_extra_objects",
 )
@@ -86,6 +87,10 @@ class EnvConfig:
     # trial runner's, services.REACTIVE_SPEED once the hand is within REACTIVE_DISTANCE), a
     # failure to recover from during training (beyond the paper; the trial runner ignores it)
     p_push: float = 0.0
+    # Of the normal static starts: the share whose object lies on its side (a quarter turn about
+    # a horizontal body axis of random direction, resting on the ground), as the reactive push
+    # leaves tall objects (beyond the paper; the trial runner's starts stand upright)
+    p_lying: float = 0.0
     # Of the training episodes (with a lift phase): the share whose lift phase shakes the object
     # once the wrist is at the top, as the shake test does (SHAKE_FORCE at the centre of mass,
     # direction redrawn on the sphere), so a grasp that would not survive that test loses the

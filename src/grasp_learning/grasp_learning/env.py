@@ -46,6 +46,7 @@ from grasp_sim_node import episode, lift
 from grasp_sim_node import objects as objmod
 from grasp_sim_node.grasp_state import relative_speed, secured_contacts
 from grasp_sim_node.object_spec import ObjectSpec
+from grasp_sim_node.placement import sample_placement
 from grasp_sim_node.reactive import hand_object_distance, push_vector
 from grasp_sim_node.sim import GraspSim, SimConfig
 
@@ -172,7 +173,11 @@ class GraspVecEnv:
         else:
             motion = STATIC
         motion = forced.get("motion", motion)
-        start = episode.draw_start(rng, self.specs[obj], kind, motion, forced.get("placement"))
+        place = forced.get("placement")
+        if cfg.p_lying > 0.0 and kind == NORMAL and motion == STATIC and not forced:
+            if rng.uniform() < cfg.p_lying:  # (drawn only when lying is on: streams unchanged)
+                place = sample_placement(rng, self.specs[obj], motion, lying=True)
+        start = episode.draw_start(rng, self.specs[obj], kind, motion, place)
         if cfg.p_push > 0.0 and kind == NORMAL and motion == STATIC and "kind" not in forced:
             if rng.uniform() < cfg.p_push:  # (drawn only when pushes are on: streams unchanged)
                 start.push = push_vector(rng)

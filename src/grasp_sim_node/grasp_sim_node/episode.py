@@ -25,7 +25,7 @@ from grasp_msgs_py.services import KEY_STARTS, NORMAL, DisturbRequest
 from grasp_sim_node import key_states, lift
 from grasp_sim_node.grasp_state import SECURE_HOLD, SECURE_SPEED, relative_speed, secured_contacts
 from grasp_sim_node.object_spec import ObjectSpec
-from grasp_sim_node.placement import Placement, sample_placement
+from grasp_sim_node.placement import Placement, orientation, rest_height, sample_placement
 from grasp_sim_node.reactive import hand_object_distance
 from grasp_sim_node.sim import GraspSim
 
@@ -58,6 +58,7 @@ class Start:
     carried_vel: np.ndarray | None = None  # (2,) carried velocity
     key: key_states.KeyStart | None = None
     push: np.ndarray | None = None  # (3,) a training push armed for this episode (learning env)
+    tip: float | None = None  # lying (learning env): see placement.orientation
 
     @property
     def velocity(self) -> np.ndarray | None:
@@ -72,6 +73,8 @@ class Start:
             "yaw": float(self.obj_yaw),
             "velocity": None if v is None else np.asarray(v, float).tolist(),
         }
+        if self.tip is not None:
+            out["tip"] = float(self.tip)
         if self.key is not None:
             out["wrist"] = self.key.wrist.tolist()
         return out
@@ -88,7 +91,7 @@ def draw_start(
     `placement` instead of drawing one when it is given (rng untouched then)."""
     if kind == NORMAL:
         p = placement or sample_placement(rng, spec, motion)
-        return Start(kind, motion, p.xy, p.yaw, p.velocity, p.carried)
+        return Start(kind, motion, p.xy, p.yaw, p.velocity, p.carried, tip=p.tip)
     ks = key_states.KEY_STARTS[kind](rng, spec)
     return Start(kind, motion, ks.obj_xy, ks.obj_yaw, key=ks)
 
@@ -122,11 +125,13 @@ def apply_start(
         key_states.reset_to(sim, env, obj, start.key)
         targets = key_states.hold_targets(start.key)
         return actions.to_normalised(np.zeros(3), targets, scale or actions.ActionScale())
+    quat = orientation(start.obj_yaw, start.tip)
     sim.reset(
         [env],
         [obj],
         np.asarray(start.obj_xy)[None],
-        obj_yaw=[start.obj_yaw],
+        obj_quat=quat[None],
+        obj_z=[rest_height(sim.objects[obj], quat) if start.tip is not None else 0.0],
         obj_vel=None if start.obj_vel is None else np.asarray(start.obj_vel)[None],
         carried_vel=None if start.carried_vel is None else np.asarray(start.carried_vel)[None],
     )

@@ -205,9 +205,12 @@ class GraspSim:
         wrist: np.ndarray | None = None,
         carried_vel: np.ndarray | None = None,
         obj_z: np.ndarray | None = None,
+        obj_quat: np.ndarray | None = None,
     ) -> None:
         """Put the hand at `wrist` (default: home, fingers open), object `obj_index` on the ground.
 
+        obj_quat: (k, 4) w x y z orientations in place of obj_yaw's (a lying object, say);
+        obj_z: (k,) the body origin's height (default 0: the upright object's base on the ground).
         obj_vel: (k, 2) initial planar velocity of the object (the paper's sliding object);
         carried_vel: (k, 2) a force-limited drive keeps this velocity until the first hand contact.
         """
@@ -223,10 +226,13 @@ class GraspSim:
         obj_index = np.asarray(obj_index, dtype=np.int64)
         yaw = np.zeros(k) if obj_yaw is None else np.asarray(obj_yaw, float)
         z = np.zeros(k) if obj_z is None else np.asarray(obj_z, float)
-        for row, (oi, xy, th, zz) in enumerate(zip(obj_index, obj_xy, yaw, z, strict=True)):
+        quat = np.stack([np.cos(yaw / 2), np.zeros(k), np.zeros(k), np.sin(yaw / 2)], 1)
+        if obj_quat is not None:
+            quat = np.asarray(obj_quat, float).reshape(k, 4)
+        for row, (oi, xy, zz) in enumerate(zip(obj_index, obj_xy, z, strict=True)):
             a = self.obj_qadr[oi]
             qpos[row, a : a + 3] = (xy[0], xy[1], zz)
-            qpos[row, a + 3 : a + 7] = (np.cos(th / 2), 0.0, 0.0, np.sin(th / 2))
+            qpos[row, a + 3 : a + 7] = quat[row]
             if obj_vel is not None:
                 qvel[row, self.obj_dadr[oi] : self.obj_dadr[oi] + 2] = obj_vel[row]
         fq = np.zeros((k, 8)) if finger_q is None else np.asarray(finger_q, float)
