@@ -337,6 +337,36 @@ def test_training_push_fires_once_when_the_hand_comes_near(specs):
     assert not np.isfinite(pushy.push_armed).any()
 
 
+def test_lying_starts_put_the_objects_on_their_side_and_they_stay_there():
+    """p_lying: normal static episodes start with the object on its side (its z axis
+    horizontal), resting on the ground, and it stays lying while the hand is still; the key
+    starts stand upright; forced starts (the trial runner's) and p_lying 0 keep their random
+    streams and stand upright."""
+    from grasp_sim_node.sim import quat_to_mat
+
+    tall = [objects.load_object(n) for n in ("006_mustard_bottle", "cube@1.2x1.2x2.6")]
+    cfg = EnvConfig(p_close_fingers=0.5, p_shallow_grasp=0.0, p_lying=1.0)
+    env = GraspVecEnv(6, cfg, seed=3, objects=tall)
+    env.reset()
+    up = quat_to_mat(env.sim.object_pose()[1])[:, 2, 2]  # z of the body's z axis
+    normal = np.array([s.kind == "normal" for s in env.starts])
+    assert normal.any() and (~normal).any()
+    np.testing.assert_allclose(up[normal], 0.0, atol=1e-9)
+    np.testing.assert_allclose(up[~normal], 1.0, atol=1e-9)
+    for _ in range(25):  # 1 s with the hand open and still
+        env.advance(np.zeros((6, 7)))
+    up = quat_to_mat(env.sim.object_pose()[1])[:, 2, 2]
+    assert (np.abs(up[normal]) < 0.1).all()
+    for e in np.flatnonzero(normal):
+        assert env.sim.object_vertices_world(int(e))[:, 2].min() > -2e-3  # on, not in, the ground
+    plain = GraspVecEnv(1, EnvConfig(p_close_fingers=0.0, p_shallow_grasp=0.0), seed=5)
+    lying = GraspVecEnv(1, EnvConfig(p_close_fingers=0.0, p_shallow_grasp=0.0, p_lying=1.0), seed=5)
+    for e in (plain, lying):
+        e.force_start(0, obj=0, kind="normal", motion="static")
+    np.testing.assert_array_equal(plain.reset(), lying.reset())
+    assert lying.draw_start(0)[1].tip is not None  # unforced: lying
+
+
 def test_training_shake_acts_only_at_the_top_of_the_lift_phase(specs):
     """p_shake: from the step the wrist reaches LIFT_HEIGHT in the lift phase, SHAKE_FORCE N
     acts on the object's centre of mass, redrawn every shake_steps steps; none before the top,

@@ -371,6 +371,47 @@ def test_placement_is_in_the_area_and_clear_of_the_hand(cube):
         placement.sample_placement(rng, cube, motion="flying")
 
 
+def test_a_lying_placement_turns_the_object_onto_its_side_on_the_ground():
+    """orientation(yaw, tip): the yaw alone is the upright start's quaternion; a tip turns the
+    body's z axis horizontal (a quarter turn about the axis at angle tip, then the yaw), and
+    rest_height sets its lowest collision vertex on the ground. A lying tall box's footprint is
+    wider than its upright one, and the placement keeps it clear of the hand."""
+    from grasp_sim_node.sim import GraspSim, quat_to_mat
+
+    box = objects.load_object("006_mustard_bottle")
+    yaw = 0.7
+    np.testing.assert_allclose(
+        placement.orientation(yaw), [np.cos(yaw / 2), 0, 0, np.sin(yaw / 2)], atol=1e-15
+    )
+    for tip in (0.0, 1.0, np.pi / 2):
+        rot = quat_to_mat(placement.orientation(yaw, tip))
+        assert abs(rot[2, 2]) < 1e-12  # the body's z axis lies in the ground plane
+        # the turn is about the body axis (cos tip, sin tip, 0): it stays horizontal
+        axis = rot @ np.array([np.cos(tip), np.sin(tip), 0.0])
+        assert abs(axis[2]) < 1e-12
+        # ... and the yaw turns it in the plane
+        assert np.arctan2(axis[1], axis[0]) == pytest.approx(
+            (tip + yaw + np.pi) % (2 * np.pi) - np.pi
+        )
+        z = placement.rest_height(box, placement.orientation(yaw, tip))
+        lowest = (np.concatenate(box.convex_parts) @ rot.T)[:, 2].min() + z
+        assert z > 0.02 and lowest == pytest.approx(0.0, abs=1e-12)
+    assert placement.rest_height(box, placement.orientation(yaw)) == pytest.approx(0, abs=1e-3)
+    assert placement.footprint_radius(box, 0.0) > 1.5 * placement.footprint_radius(box)
+    rng = np.random.default_rng(0)
+    sim = GraspSim([box], n_envs=1)
+    for _ in range(20):
+        p = placement.sample_placement(rng, box, lying=True)
+        r = placement.footprint_radius(box, p.tip)
+        assert np.linalg.norm(p.xy) - r >= placement.MIN_DISTANCE
+        q = placement.orientation(p.yaw, p.tip)
+        sim.reset([0], [0], p.xy[None], obj_quat=q[None], obj_z=[placement.rest_height(box, q)])
+        assert not sim.contacts().geom_counts.any()  # clear of the open hand
+    # the upright streams are unchanged: lying draws its tip first, only when asked
+    a, b = np.random.default_rng(3), np.random.default_rng(3)
+    assert placement.sample_placement(a, box).yaw == placement.sample_placement(b, box).yaw
+
+
 def test_keypoint_sites_match_numpy_kinematics(sim):
     import mujoco
 

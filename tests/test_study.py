@@ -74,6 +74,7 @@ def test_rows_derive_from_the_recipe_by_one_switch():
     assert paper["env"]["action"]["f3_max"] > 2.4  # finger 3's full range
     assert paper["env"]["p_close_fingers"] == base["env"]["p_close_fingers"]
     assert paper["env"]["p_push"] == 0.0 and paper["demo_at"] == 0  # static objects, reward only
+    assert paper["env"]["p_lying"] == 0.0  # standing upright
     assert paper["learning_rate"] == base["learning_rate"] and paper["n_envs"] == base["n_envs"]
     # the plan: seed 1 of each row, seed 2 of the complete recipe; one directory each
     jobs = study.plan(recipe, Path("runs/study"), [r.name for r in study.ROWS], None, 1000, 10)
@@ -188,8 +189,11 @@ def test_the_kept_parts_are_read_from_the_recipe():
     text = study.kept_parts(recipe)
     assert "`settled`" in text and "`carried`" not in text and "`approach`" in text
     assert "pushes" not in text and "demonstration" not in text
+    assert "lying" not in text
     recipe["schedule"] = {"env.p_push": [[0, 0.0], [1000, 0.3]]}  # pushes from a later step on
     assert "pushes" in study.kept_parts(recipe)
+    recipe["env"]["p_lying"] = 0.3
+    assert "the lying starts (`env.p_lying`)" in study.kept_parts(recipe)
     recipe["demo_at"], recipe["demo"] = 1000, {"still_while_held": True}
     assert "demonstration stage (`demo_at`, its expert's wrist still while it holds)" in (
         study.kept_parts(recipe)

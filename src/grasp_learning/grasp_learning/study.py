@@ -117,8 +117,8 @@ def _paper_only(d: dict) -> None:
     d["env"]["lift_frozen"] = False
     d["env"]["objects"] = list(dict.fromkeys(base_name(n) for n in d["env"]["objects"]))
     d["env"]["action"]["f3_max"] = hand.PROX_RANGE[1]
-    d["env"]["p_push"] = 0.0  # the paper trains on static objects
-    _drop_schedule(d, ["env.p_push"])
+    d["env"]["p_push"] = d["env"]["p_lying"] = 0.0  # the paper trains on static upright objects
+    _drop_schedule(d, ["env.p_push", "env.p_lying"])
     d["demo_at"] = 0  # and learns recovery from the reward alone
 
 
@@ -891,6 +891,7 @@ def kept_parts(recipe: dict) -> str:
         else "",
         f"the finger-3 cap ({env['action']['f3_max']:g} rad)",
         "the training pushes (`env.p_push`)" if env.get("p_push") or "env.p_push" in sched else "",
+        "the lying starts (`env.p_lying`)" if env.get("p_lying") or "env.p_lying" in sched else "",
         "(but `no_key_states`) the back-off demonstration stage (`demo_at`"
         + (", its expert's wrist still while it holds" if demo.get("still_while_held") else "")
         + ")"
