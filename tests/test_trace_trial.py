@@ -23,6 +23,19 @@ def test_trace_trial_prints_the_chosen_trial_of_the_batch(capsys):
         trace.main(["cube", "static", "5", "--trials", "2", "--first-trial", "0"])  # batch 0-1
 
 
+def test_a_reactive_trace_shows_the_push_and_how_upright_the_object_is(capsys):
+    trace = load()
+    assert (
+        trace.main(["006_mustard_bottle", "reactive", "0", "--trials", "1", "--every", "25"]) == 0
+    )
+    out = capsys.readouterr().out.splitlines()
+    assert sum(x.endswith(" pushed") for x in out) == 1  # once, as the trial runner pushes
+    ups = [
+        float(re.search(r"up=(\S+)", x).group(1)) for x in out if x.startswith("t=") and "up=" in x
+    ]
+    assert ups and ups[0] == pytest.approx(1.0, abs=1e-3)  # the bottle starts standing
+
+
 def test_the_default_batch_is_the_block_that_holds_the_index():
     trace = load()
     assert trace.batch(12, 10, None) == list(range(10, 20))  # the gate's training-object range
