@@ -140,6 +140,20 @@ def test_a_restarted_simulator_is_joined_only_within_its_own_lifetime(tmp_path) 
     assert h["hops"]["policy_to_sim"]["n"] == 2 and h["hops"]["policy_to_sim"]["max_ms"] == 399.0
 
 
+def test_a_hop_s_p99_never_exceeds_its_max(tmp_path) -> None:
+    # policy_to_sim 2.0 and 2.14 ms: p99 2.1386 -> 2.14, the max must not round below it
+    _write(
+        tmp_path,
+        "sim_node",
+        1,
+        [(ft.FRAME, 40, 1000), (ft.CMD_IN, 40, 1005.0), (ft.FRAME, 80, 1020)]
+        + [(ft.CMD_IN, 80, 1025.14)],
+    )
+    _write(tmp_path, "policy_node", 3, [(ft.CMD_OUT, 40, 1003), (ft.CMD_OUT, 80, 1023)])
+    hop = ft.hops(tmp_path, slow_s=0.2)["hops"]["policy_to_sim"]
+    assert hop["n"] == 2 and hop["p99_ms"] <= hop["max_ms"] == 2.14, hop
+
+
 def test_a_trace_is_off_without_a_directory_and_flushed_with_one(tmp_path) -> None:
     off = ft.Trace("", "sim_node")
     off.mark(ft.FRAME, 1)

@@ -179,7 +179,7 @@ def hops(trace_dir: Path, slow_s: float, keep: int = 30) -> dict:
                 "n": len(a),
                 "p50_ms": round(float(np.median(a)), 2),
                 "p99_ms": round(float(np.percentile(a, 99)), 2),
-                "max_ms": round(float(a.max()), 1),
+                "max_ms": round(float(a.max()), 2),  # as the percentiles: p99 <= max
                 "over_slow": int((a > slow_s * 1e3).sum()),
             }
         )
