@@ -17,9 +17,8 @@ import argparse
 import numpy as np
 
 from grasp_learning import trial
-from grasp_learning.evaluate import load_env_config
+from grasp_learning.evaluate import load_env_config, resolve_objects
 from grasp_policy_node.policy import LearnedPolicy, read_card
-from grasp_sim_node import objects as objmod
 from grasp_sim_node.sim import quat_to_mat
 
 
@@ -43,31 +42,31 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--model", default="models/ppo_grasp")
     ap.add_argument("--task", default=trial.REACTIVE, choices=trial.TASKS)
-    ap.add_argument("--objects", default="test", help="test, train or comma-separated names")
+    ap.add_argument(
+        "--objects", default="test", help="as grasp_eval's: train, test, all, names, meshes"
+    )
     ap.add_argument("--first-trial", type=int, default=trial.GATE_UNSEEN.start)
     ap.add_argument("--trials", type=int, default=10)
     ap.add_argument("--toppled", type=float, default=45.0, help="tilt (deg) that counts")
     args = ap.parse_args(argv)
     if args.trials < 1 or not 0.0 < args.toppled < 180.0:
         ap.error("--trials must be >= 1 and --toppled in (0, 180)")
-    names = {"test": objmod.TEST_OBJECTS, "train": objmod.TRAIN_OBJECTS}.get(args.objects)
-    names = names or args.objects.split(",")
+    specs = resolve_objects(args.objects.split(","))
     cfg = load_env_config(None, read_card(args.model))
     policy = LearnedPolicy(args.model)
     indices = range(args.first_trial, args.first_trial + args.trials)
     tot = np.zeros(5, int)  # trials, lifted, toppled, lifted toppled, lifted upright
     print(f"{'object':24s} lifted  toppled  lifted of toppled / upright")
-    for name in names:
+    for spec in specs:
         rec = TiltRecorder()
-        res = trial.run_trials(
-            policy, objmod.load_object(name), args.task, indices, config=cfg, on_step=rec.on_step
-        )
+        res = trial.run_trials(policy, spec, args.task, indices, config=cfg, on_step=rec.on_step)
         ok = np.array([r.success for r in res])
         down = rec.max_deg > args.toppled
         row = np.array([len(res), ok.sum(), down.sum(), (ok & down).sum(), (ok & ~down).sum()])
         tot += row
         n, lifted, nd, ld, lu = row
-        print(f"{name:24s} {lifted:3d}/{n:<3d} {nd:4d}     {ld:3d}/{nd:<3d} / {lu:3d}/{n - nd}")
+        counts = f"{lifted:3d}/{n:<3d} {nd:4d}     {ld:3d}/{nd:<3d} / {lu:3d}/{n - nd}"
+        print(f"{spec.name:24s} {counts}")
     n, lifted, nd, ld, lu = tot
     print(
         f"all: lifted {lifted}/{n}; toppled {nd}, of them lifted {ld}; upright {n - nd}, "
