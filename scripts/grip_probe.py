@@ -19,10 +19,9 @@ import argparse
 import numpy as np
 
 from grasp_learning import trial
-from grasp_learning.evaluate import load_env_config
+from grasp_learning.evaluate import load_env_config, resolve_objects
 from grasp_msgs_py import actions
 from grasp_policy_node.policy import LearnedPolicy, read_card
-from grasp_sim_node import objects as objmod
 
 FINGER_ACTIONS = {f: actions.ACTION_NAMES.index(f) for f in ("f1", "f2", "f3")}  # flexion
 
@@ -57,7 +56,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--model", default="models/ppo_grasp")
     ap.add_argument("--task", default="static", choices=trial.TASKS)
     ap.add_argument("--tests", default="lift,shake", help="lift, shake or both, comma-separated")
-    ap.add_argument("--objects", default="test", help="test, train or comma-separated names")
+    ap.add_argument(
+        "--objects", default="test", help="as grasp_eval's: train, test, all, names, meshes"
+    )
     ap.add_argument("--first-trial", type=int, default=trial.GATE_UNSEEN.start)
     ap.add_argument("--trials", type=int, default=10)
     ap.add_argument("--last", type=float, default=1.0, help="seconds before the interaction ends")
@@ -71,8 +72,7 @@ def main(argv: list[str] | None = None) -> int:
         ap.error(f"--tests: unknown {bad}; known: lift, shake")
     if bad := [f for f in fingers if f not in FINGER_ACTIONS]:
         ap.error(f"--fingers: unknown {bad}; known: {', '.join(FINGER_ACTIONS)}")
-    names = {"test": objmod.TEST_OBJECTS, "train": objmod.TRAIN_OBJECTS}.get(args.objects)
-    names = names or args.objects.split(",")
+    specs = resolve_objects(args.objects.split(","))
     cfg = load_env_config(None, read_card(args.model))
     from_step = max(0, cfg.max_steps - round(args.last / cfg.control_dt))
     policy = LearnedPolicy(args.model)
@@ -80,8 +80,8 @@ def main(argv: list[str] | None = None) -> int:
     indices = range(args.first_trial, args.first_trial + args.trials)
     labels = ("policy", f"{'+'.join(fingers)} closed")
     totals = {(label, t): 0 for label in labels for t in tests}
-    for name in names:
-        spec = objmod.load_object(name)
+    for spec in specs:
+        name = spec.name
         row = []
         for label in labels:
             for test in tests:
@@ -99,7 +99,7 @@ def main(argv: list[str] | None = None) -> int:
                 totals[label, test] += ok
                 row.append(f"{label} {test} {ok}/{len(res)}")
         print(f"{name:24s} " + "  ".join(row), flush=True)
-    n = len(names) * args.trials
+    n = len(specs) * args.trials
     for (label, test), ok in totals.items():
         print(f"all: {label:16s} {args.task} {test} {ok}/{n} ({100 * ok / n:.0f} %)")
     return 0

@@ -19,9 +19,8 @@ import argparse
 import numpy as np
 
 from grasp_learning import trial
-from grasp_learning.evaluate import load_env_config
+from grasp_learning.evaluate import load_env_config, resolve_objects
 from grasp_policy_node.policy import LearnedPolicy, read_card
-from grasp_sim_node import objects as objmod
 from grasp_sim_node.grasp_state import secured_contacts
 
 
@@ -51,21 +50,22 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--model", default="models/ppo_grasp")
     ap.add_argument("--task", default="close_fingers", choices=trial.TASKS)
-    ap.add_argument("--objects", default="test", help="test, train or comma-separated names")
+    ap.add_argument(
+        "--objects", default="test", help="as grasp_eval's: train, test, all, names, meshes"
+    )
     ap.add_argument("--first-trial", type=int, default=trial.GATE_UNSEEN.start)
     ap.add_argument("--trials", type=int, default=10)
     ap.add_argument("--after", type=int, default=2, help="control steps of secured contacts")
     args = ap.parse_args(argv)
     if args.trials < 1 or args.after < 1:
         ap.error("--trials and --after must be >= 1")
-    names = {"test": objmod.TEST_OBJECTS, "train": objmod.TRAIN_OBJECTS}.get(args.objects)
-    names = names or args.objects.split(",")
+    specs = resolve_objects(args.objects.split(","))
     cfg = load_env_config(None, read_card(args.model))
     policy = LearnedPolicy(args.model)
     indices = range(args.first_trial, args.first_trial + args.trials)
     totals = {"policy": [0, 0, 0], "still while held": [0, 0, 0]}
-    for name in names:
-        spec = objmod.load_object(name)
+    for spec in specs:
+        name = spec.name
         for label in totals:
             wrapped = StillWhileHeld(policy, args.after) if label != "policy" else None
             res = trial.run_trials(
@@ -86,7 +86,7 @@ def main(argv: list[str] | None = None) -> int:
                 f"recovered {rec}",
                 flush=True,
             )
-    n = len(names) * args.trials
+    n = len(specs) * args.trials
     for label, (lifted, secured, rec) in totals.items():
         print(f"all: {label:17s} lift {lifted}/{n} secured lifts {secured} recovered {rec}")
     return 0
