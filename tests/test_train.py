@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from grasp_learning.train import TrainConfig, main, replaces_best, train
+from grasp_learning.train import TrainConfig, main, train
 from grasp_msgs_py import obs_layout
 from grasp_msgs_py.actions import ActionScale
 from grasp_policy_node.policy import LearnedPolicy, PolicyLoadError, action_mismatches
@@ -238,21 +238,3 @@ def test_resumed_progress_csv_gains_new_columns(tmp_path):
     assert path.read_text().splitlines() == ["steps,r/reach,r/carried", "100,0.5,", "200,0.6,"]
     with pytest.raises(SystemExit, match="r/reach"):
         _extend_columns(path, ["steps", "r/carried"])
-
-
-def test_selection_breaks_lift_ties_by_close_fingers_recovery():
-    def ev(lift, rec=None):
-        return {"lift_success": lift} | ({} if rec is None else {"close_fingers_recovered": rec})
-
-    # the default (tolerance 0, no key trials): the highest lift, the latest of equal ones
-    assert replaces_best(ev(0.9), None, 0.9, 0.0)
-    assert replaces_best(ev(0.9), ev(0.9), 0.9, 0.0)
-    assert not replaces_best(ev(0.85), ev(0.9), 0.9, 0.0)
-    # within the tolerance of the best lift so far, the higher recovery wins
-    assert not replaces_best(ev(0.975, 0.4), ev(0.95, 0.6), 0.975, 0.025)
-    assert replaces_best(ev(0.95, 0.6), ev(0.975, 0.4), 0.975, 0.025)
-    assert replaces_best(ev(0.975, 0.4), ev(0.975, 0.4), 0.975, 0.025)  # equal: the later
-    # a best that fell out of the tolerance band is replaced whatever its recovery
-    assert replaces_best(ev(1.0, 0.1), ev(0.95, 0.9), 1.0, 0.025)
-    # and no tie is judged against a lift below the best so far minus the tolerance
-    assert not replaces_best(ev(0.925, 0.9), ev(0.975, 0.1), 0.975, 0.025)

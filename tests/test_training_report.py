@@ -8,9 +8,11 @@ from grasp_learning import gate, training_report, trial
 from grasp_learning.train import TrainConfig
 
 
-def _fake_run(folder, seed: int, lifts: list[float]) -> None:
+def _fake_run(
+    folder, seed: int, lifts: list[float], recovered: list[float] | None = None, tol: float = 0.0
+) -> None:
     folder.mkdir(parents=True)
-    cfg = TrainConfig(seed=seed, total_timesteps=1_000_000)
+    cfg = TrainConfig(seed=seed, total_timesteps=1_000_000, select_tolerance=tol)
     (folder / "config.json").write_text(json.dumps(cfg.to_dict()))
     steps = [250_000 * (i + 1) for i in range(len(lifts))]
     rows = ["steps,wall_s,fps"] + [f"{s},{s / 1000:.1f},1000.0" for s in steps]
@@ -18,7 +20,8 @@ def _fake_run(folder, seed: int, lifts: list[float]) -> None:
     per = json.dumps({"cube": 1.0})
     ev = [f"{s},{s / 1000:.1f},{v:.3f},{per}" for s, v in zip(steps, lifts, strict=True)]
     (folder / "eval.csv").write_text("\n".join(ev) + "\n")
-    cf = [f"{s},{s / 1000:.1f},0.400" for s in steps]
+    recovered = recovered or [0.4] * len(steps)
+    cf = [f"{s},{s / 1000:.1f},{r:.3f}" for s, r in zip(steps, recovered, strict=True)]
     (folder / "eval_close_fingers.csv").write_text("\n".join(cf) + "\n")
 
 
@@ -26,6 +29,7 @@ def test_report_reads_every_figure_from_the_stored_runs(tmp_path):
     results, doc = tmp_path / "results", tmp_path / "docs" / "training.md"
     _fake_run(results / "grasp_s1", 1, [0.25, 0.925, 0.85, 0.95])
     _fake_run(results / "grasp_s2", 2, [0.0, 0.5])
+    _fake_run(results / "grasp_s3", 3, [0.975, 0.9, 0.95], [0.4, 0.9, 0.6], tol=0.1)
     (results / "grasp_s1" / "gate").mkdir()
     v = gate.verdicts([])
     (results / "grasp_s1" / "gate" / "gate.json").write_text(json.dumps(v))
@@ -35,6 +39,11 @@ def test_report_reads_every_figure_from_the_stored_runs(tmp_path):
     # best lift 95 % at 1.0M, first 90 % at 0.5M steps (500 s), 4 evaluations, finished
     assert "95.0 % (1.00 M)" in row1 and "0.50 M, 0.14 h" in row1 and "| 4 |" in row1
     assert "0/12 lines" in row1
+    # the gated policy, best/, replayed by the trainer's rule: the highest lift without a band
+    assert "| 95.0 %, 40.0 % (1.00 M) |" in row1
+    # and within a 0.1 band the higher close-fingers recovery, not the highest lift
+    row3 = next(r for r in text.splitlines() if r.startswith("| `grasp_s3`"))
+    assert "| 97.5 % (0.25 M) | 90.0 %, 90.0 % (0.50 M) |" in row3
     row2 = next(r for r in text.splitlines() if r.startswith("| `grasp_s2`"))
     assert "not gated" in row2 and "50.0 %" in row2
     assert "stopped at 500,000 of its 1,000,000 steps" in text
@@ -135,3 +144,17 @@ def test_a_gate_stored_before_the_misses_field_gets_them_from_its_trials(tmp_pat
         training_report.read_gate(folder)
     )
     assert training_report.read_gate(tmp_path / "none") is None
+
+
+def test_a_collected_note_is_kept_by_the_next_collect_and_printed(tmp_path):
+    run, results = tmp_path / "runs" / "grasp_s4", tmp_path / "results"
+    _fake_run(run, 4, [0.5, 0.9])
+    (run / "run.json").write_text(json.dumps({"argv": ["grasp_train", "--seed", "4"]}))
+    training_report.collect(run, "grasp_s4", results, note="a probe ran beside it")
+    training_report.collect(run, "grasp_s4", results)  # again, after a curve point, no note
+    info = json.loads((results / "grasp_s4" / "run.json").read_text())
+    assert info["note"] == "a probe ran beside it" and info["argv"][-1] == "4"
+    text = training_report.report(results, tmp_path / "training.md")
+    assert "- a probe ran beside it" in text
+    training_report.collect(run, "grasp_s4", results, note="nothing beside it")
+    assert "nothing beside it" in (results / "grasp_s4" / "run.json").read_text()

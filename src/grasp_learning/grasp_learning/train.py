@@ -40,6 +40,7 @@ from grasp_learning.config import EnvConfig, default_config
 from grasp_learning.reopen_demo import Stopped
 from grasp_learning.schedule import Schedule
 from grasp_learning.schedule import apply_env_values as schedule_env
+from grasp_learning.selection import replaces_best
 
 ACTIVATIONS = {"tanh": torch.nn.Tanh, "relu": torch.nn.ReLU}
 
@@ -361,18 +362,6 @@ def evaluate(model, venv, cfg: TrainConfig, out_dir: Path, card: dict) -> dict:
             )
         out["close_fingers_recovered"] = trial.summarize(key)["recovered_fraction"]
     return out
-
-
-def replaces_best(ev: dict, best: dict | None, max_lift: float, tolerance: float) -> bool:
-    """Whether evaluation `ev` becomes best/: the best lift so far is `max_lift` (ev's
-    included); an evaluation within `tolerance` of it is tied, and among tied ones the higher
-    close-fingers recovery, then the later one, wins. With tolerance 0 and no key trials: the
-    highest lift, the latest of equal ones (up to float rounding of the mean)."""
-    tied = ev["lift_success"] >= max_lift - tolerance - 1e-9
-    if best is None or best["lift_success"] < max_lift - tolerance - 1e-9:
-        return tied
-    rec = ev.get("close_fingers_recovered") or 0.0
-    return tied and rec >= (best.get("close_fingers_recovered") or 0.0) - 1e-9
 
 
 # ---------------------------------------------------------------- the demonstration stage

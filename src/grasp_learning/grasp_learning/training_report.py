@@ -23,6 +23,7 @@ import numpy as np
 
 from grasp_learning import gate
 from grasp_learning.plot import LogError, read_eval, read_progress
+from grasp_learning.selection import selected
 
 ROOT = Path(__file__).resolve().parents[3]
 RESULTS = ROOT / "results"
@@ -30,15 +31,22 @@ DOC = ROOT / "docs" / "training.md"
 SMALL = ("config.json", "progress.csv", "eval.csv", "eval_close_fingers.csv", "run.json")
 
 
-def collect(run: Path, name: str, results: Path = RESULTS) -> Path:
-    """Copy a run's small logs (and its gate, if any) to results/<name>/."""
+def collect(run: Path, name: str, results: Path = RESULTS, note: str | None = None) -> Path:
+    """Copy a run's small logs (and its gate, if any) to results/<name>/. `note` (what ran
+    beside it, how it was stopped) goes into the copy's run.json, printed under the run; a
+    collect without one keeps the note an earlier collect stored."""
     dst = results / name
     dst.mkdir(parents=True, exist_ok=True)
     found = [f for f in SMALL if (run / f).exists()]
     if "progress.csv" not in found:
         raise SystemExit(f"{run}: no progress.csv (is this a grasp_train run folder?)")
+    info = dst / "run.json"
+    old = json.loads(info.read_text()).get("note") if info.exists() else None
     for f in found:
         shutil.copy2(run / f, dst / f)
+    if note or old:
+        data = json.loads(info.read_text()) if info.exists() else {}
+        info.write_text(json.dumps({**data, "note": note or old}, indent=2) + "\n")
     gated = [run / "gate"] + sorted((run / "curve").glob("*"))
     for src in gated:
         for f in ("gate.json", "trials.jsonl"):
@@ -155,6 +163,13 @@ def summarize_run(folder: Path) -> dict:
     if cf is not None:
         out["best_close_fingers"] = float(cf[1].max())
         out["last_close_fingers"] = float(cf[1][-1])
+    if ev is not None:
+        rec = {} if cf is None else dict(zip(cf[0].astype(int), cf[1], strict=True))
+        evals = [
+            {"steps": int(n), "lift_success": float(v), "close_fingers_recovered": rec.get(int(n))}
+            for n, v in zip(ev["steps"], ev["lift"], strict=True)
+        ]
+        out["selected"] = selected(evals, float(cfg.get("select_tolerance", 0.0)))
     return out
 
 
@@ -198,6 +213,16 @@ def figure(folders: list[Path], out: Path) -> Path:
 
 def _pct(x: float | None) -> str:
     return "-" if x is None else f"{100 * x:.1f} %"
+
+
+def _selected(ev: dict | None) -> str:
+    """The evaluation the run's best/ (the policy gated) holds, replayed from its eval logs."""
+    if ev is None:
+        return "-"
+    return (
+        f"{_pct(ev['lift_success'])}, {_pct(ev.get('close_fingers_recovered'))} "
+        f"({ev['steps'] / 1e6:.2f} M)"
+    )
 
 
 def curve_lines(s: dict, folder: Path) -> list[str]:
@@ -260,7 +285,7 @@ def ship_lines(results: Path, runs: list[tuple[Path, dict]]) -> list[str]:
             )
         )
     else:
-        cand = max(passing, key=lambda s: s.get("best_lift", 0.0))
+        cand = max(passing, key=lambda s: (s.get("selected") or {}).get("lift_success", 0.0))
         g = cand["gate"]
         better = (g["passed"], g["mean_of_percentages"]) > (
             shipped["passed"],
@@ -305,9 +330,9 @@ def report(results: Path = RESULTS, doc: Path = DOC) -> str:
     if runs:
         lines += [
             "| run | seed | budget | steps reached | wall time | median env steps/s | "
-            "evaluations | best selection lift (at) | last lift | close fingers (best / last) | "
-            "first 90 % lift | gate |",
-            "|---|---|---|---|---|---|---|---|---|---|---|---|",
+            "evaluations | best selection lift (at) | gated (best/): lift, close fingers (at) | "
+            "last lift | close fingers (best / last) | first 90 % lift | gate |",
+            "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
         ]
         for _f, s in runs:
             first = s.get("first_90")
@@ -316,7 +341,7 @@ def report(results: Path = RESULTS, doc: Path = DOC) -> str:
                 f"| `{s['name']}` | {s['seed']} | {s['budget'] / 1e6:.1f} M | "
                 f"{s['steps'] / 1e6:.2f} M | {s['wall_s'] / 3600:.2f} h | {s['fps_median']:.0f} | "
                 f"{s['evals']} | {_pct(s.get('best_lift'))} "
-                f"({s.get('best_lift_steps', 0) / 1e6:.2f} M) | "
+                f"({s.get('best_lift_steps', 0) / 1e6:.2f} M) | {_selected(s.get('selected'))} | "
                 f"{_pct(s.get('last_lift'))} | {_pct(s.get('best_close_fingers'))} / "
                 f"{_pct(s.get('last_close_fingers'))} | "
                 + ("-" if not first else f"{first[0] / 1e6:.2f} M, {first[1] / 3600:.2f} h")
@@ -399,11 +424,16 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="grasp_training_report", description=__doc__.split("\n")[0])
     ap.add_argument("--collect", type=Path, metavar="RUN", help="copy a run's small logs first")
     ap.add_argument("--as", dest="name", help="with --collect: the name under results/")
+    ap.add_argument(
+        "--note", help="with --collect: what ran beside the run, how it was stopped (kept)"
+    )
     ap.add_argument("--results", type=Path, default=RESULTS)
     ap.add_argument("--doc", type=Path, default=DOC)
     args = ap.parse_args(argv)
     if args.collect is not None:
-        print(collect(args.collect, args.name or args.collect.name, args.results))
+        print(collect(args.collect, args.name or args.collect.name, args.results, args.note))
+    elif args.note or args.name:
+        ap.error("--note and --as need --collect")
     report(args.results, args.doc)
     print(f"wrote {args.doc}")
     return 0
