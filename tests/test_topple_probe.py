@@ -39,3 +39,28 @@ def test_the_command_counts_toppled_and_upright_trials(capsys):
     assert toppled + upright == 2 and lifted_down <= min(lifted, toppled)
     with pytest.raises(SystemExit):
         probe.main(["--toppled", "0"])
+
+
+def test_a_still_hand_knocks_nothing_over_and_lifts_nothing(capsys):
+    probe = load_script("topple_probe")
+    assert probe.main(["--model", "still", "--objects", "cube", "--trials", "2"]) == 0
+    out = capsys.readouterr().out
+    assert "all: lifted 0/2; toppled 0, of them lifted 0; upright 2" in out, out
+
+
+def test_a_push_alone_tips_a_tall_box_over_at_the_reactive_speed_but_not_at_a_crawl():
+    probe = load_script("topple_probe")
+    from grasp_learning.evaluate import resolve_objects
+
+    (box,) = resolve_objects(["004_sugar_box"])
+    assert (probe.pushed_alone(box, 1.25, 4) > 45.0).all()
+    assert (probe.pushed_alone(box, 0.05, 4) < 10.0).all()
+
+
+def test_push_speeds_are_checked_and_tabled(capsys):
+    probe = load_script("topple_probe")
+    assert probe.main(["--push-speeds", "1.25", "--objects", "cube", "--trials", "2"]) == 0
+    assert re.search(r"cube\s+0\s+2", capsys.readouterr().out)
+    for bad in ("fast", "0", "-1"):
+        with pytest.raises(SystemExit):
+            probe.main(["--push-speeds", bad])
