@@ -43,6 +43,7 @@ def test_observation_layout_and_spaces(specs):
         "r/approach",
         "r/carried",
         "r/outer_contact",
+        "r/toppled",
     }
 
 
@@ -210,6 +211,30 @@ def test_outer_contact_term_follows_the_back_surface_contacts(specs):
         assert infos[0]["r/outer_contact"] == (-1.0 if outer else 0.0)
         seen.append(outer)
     assert any(seen)
+
+
+def test_toppled_term_counts_an_object_knocked_over_not_one_started_lying():
+    """A tall object pushed away from the still hand falls: the term turns -1 once it has
+    tipped past 45 deg from its start and stays so; a lying start is measured from lying."""
+    tall = [objects.scale_object(objects.load_object("cube"), (1.0, 1.0, 3.0))]
+    cfg = EnvConfig(p_close_fingers=0.0, p_shallow_grasp=0.0, reward_scales={"toppled": 1.0})
+    env = GraspVecEnv(2, cfg, seed=3, objects=tall)
+    env.reset()
+    for _ in range(3):
+        _, rew, _, _, infos = env.step(np.zeros((2, 7)))
+        assert [i["r/toppled"] for i in infos] == [0.0, 0.0]
+    pos, _ = env.sim.object_pose()
+    away = pos[0, :2] - env.sim.palm_pose()[1][0, :2]
+    env.sim.push(np.array([0]), np.append(1.5 * away / np.linalg.norm(away), 0.0))
+    seen = []
+    for _ in range(40):
+        _, _, _, _, infos = env.step(np.zeros((2, 7)))
+        seen.append([i["r/toppled"] for i in infos])
+    assert seen[-1] == [-1.0, 0.0] and [-1.0, 0.0] in seen[:-1]
+    lying = GraspVecEnv(1, EnvConfig(p_close_fingers=0.0, p_shallow_grasp=0.0, p_lying=1.0), seed=5)
+    lying.reset()
+    for _ in range(5):
+        assert lying.step(np.zeros((1, 7)))[4][0]["r/toppled"] == 0.0
 
 
 def test_zero_action_is_an_open_hand(specs):

@@ -153,6 +153,15 @@ def test_outer_contact_is_minus_one_while_a_back_surface_touches():
     assert t["outer_contact"].tolist() == [-1.0, 0.0, -1.0]
 
 
+def test_toppled_is_minus_one_while_the_object_lies_knocked_over_and_not_held():
+    assert reward.reward_terms(inputs(3))["toppled"].tolist() == [0.0, 0.0, 0.0]  # no tilt given
+    tilt = np.radians([0.0, 44.0, 46.0, 90.0, 90.0])
+    held = np.array([False, False, False, False, True])
+    t = reward.reward_terms(inputs(5, tilt=tilt, held=held))["toppled"]
+    assert t.tolist() == [0.0, 0.0, -1.0, -1.0, 0.0]  # past 45 deg, unless the hand holds it
+    assert reward.toppled(tilt, None).tolist() == [0.0, 0.0, -1.0, -1.0, -1.0]
+
+
 def test_held_still_pays_a_secured_grip_by_how_still_the_object_is_in_the_hand():
     assert reward.reward_terms(inputs(3))["held_still"].tolist() == [0.0, 0.0, 0.0]
     x = inputs(

@@ -48,7 +48,7 @@ from grasp_sim_node.grasp_state import relative_speed, secured_contacts
 from grasp_sim_node.object_spec import ObjectSpec
 from grasp_sim_node.placement import sample_placement
 from grasp_sim_node.reactive import hand_object_distance, push_vector
-from grasp_sim_node.sim import GraspSim, SimConfig
+from grasp_sim_node.sim import GraspSim, SimConfig, quat_to_mat
 
 
 def shake_steps(control_dt: float) -> int:
@@ -115,6 +115,8 @@ class GraspVecEnv:
         self.push_armed = np.full((n_envs, 3), np.nan)
         # each env's episode shakes its object in the lift phase (cfg.p_shake)
         self.shaking = np.zeros(n_envs, bool)
+        # each env's object body z axis (world) at its episode's start (the toppled term's tilt)
+        self.start_z = np.tile([0.0, 0.0, 1.0], (n_envs, 1))
 
     # ------------------------------------------------------------------ seeding / resets
     def seed(self, seed: int, env_index_offset: int = 0) -> None:
@@ -206,12 +208,17 @@ class GraspVecEnv:
         self.steps[ids] = 0
         self.returns[ids] = 0.0
         self.lift_ref[ids] = np.nan
+        self.start_z[ids] = self.object_z()[ids]
         res = self._perceive(ids)
         self.obs[ids] = self._observation(res.obs, ids, self.sim.contacts())
         return self.obs[ids].copy()
 
     def reset(self) -> np.ndarray:
         return self.reset_envs(np.arange(self.n_envs))
+
+    def object_z(self) -> np.ndarray:
+        """Each env's object body z axis in the world (E, 3): upright objects' is vertical."""
+        return quat_to_mat(self.sim.object_pose()[1])[:, :, 2]
 
     # ------------------------------------------------------------------ stepping
     def _perceive(self, ids: np.ndarray) -> PerceptionResult:
@@ -284,6 +291,7 @@ class GraspVecEnv:
                 relative_speed=relative_speed(sim),
                 held=c.links >= lift.MIN_LINKS,
                 settle_speed=self.cfg.settle_speed,
+                tilt=np.arccos(np.clip((self.object_z() * self.start_z).sum(1), -1.0, 1.0)),
             )
         )
         rew = reward.total_reward(terms, self.cfg.reward_scales)

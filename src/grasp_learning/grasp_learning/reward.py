@@ -27,6 +27,9 @@ from grasp_sim_node.grasp_state import SECURE_SPEED
 APPROACH_LENGTH = 0.1  # m, length scale of the extra approach term
 CARRY_MIN_RISE = 0.01  # m the hand must have risen before the carried term pays
 CARRY_LAG = 0.01  # m, length scale of the carried term's lag of the object behind the hand
+# rad: the tilt of the object's body z axis from its start past which the toppled term counts
+# it knocked over (the topple probe's 45 deg; a pushed tall object that stays up rocks < 20)
+TOPPLE_TILT = np.radians(45.0)
 
 TERMS = (
     "reach",
@@ -41,6 +44,7 @@ TERMS = (
     "approach",
     "carried",
     "outer_contact",
+    "toppled",
 )
 
 
@@ -63,6 +67,7 @@ class RewardInputs:
     outer_contact: np.ndarray | None = None  # (E,) bool, a finger's or the palm's back touches
     relative_speed: np.ndarray | None = None  # (E,) m/s, the object's speed relative to the hand
     held: np.ndarray | None = None  # (E,) bool, it touches as many hand links as the lift test asks
+    tilt: np.ndarray | None = None  # (E,) rad, the object's body z axis from its start's
     settle_speed: float = SETTLE_SPEED  # m/s, the settled term's speed scale
 
 
@@ -81,6 +86,15 @@ def carried(
         on &= held
     lag = np.clip(np.nan_to_num(hand_rise - object_rise), 0.0, None)
     return np.where(on, np.exp(-lag / CARRY_LAG), 0.0)
+
+
+def toppled(tilt: np.ndarray, held: np.ndarray | None) -> np.ndarray:
+    """-1 where the object is tilted past TOPPLE_TILT from its start and not held (`held`:
+    touching as many hand links as the lift test asks; None: nowhere held), else 0."""
+    down = tilt > TOPPLE_TILT
+    if held is not None:
+        down &= ~held
+    return -down.astype(float)
 
 
 HULL_BOX_MARGIN = 1e-3  # m: points farther outside the key points' box are outside the hull
@@ -200,6 +214,9 @@ def reward_terms(x: RewardInputs) -> dict[str, np.ndarray]:
         "outer_contact": (
             np.zeros(len(seen)) if x.outer_contact is None else -x.outer_contact.astype(float)
         ),
+        # extra: -1 while the object lies knocked over (tilted past TOPPLE_TILT from its start)
+        # and the hand does not hold it: the hand that knocks a tall object over has lost it
+        "toppled": np.zeros(len(seen)) if x.tilt is None else toppled(x.tilt, x.held),
     }
 
 
