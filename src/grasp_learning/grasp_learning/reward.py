@@ -28,7 +28,7 @@ APPROACH_LENGTH = 0.1  # m, length scale of the extra approach term
 CARRY_MIN_RISE = 0.01  # m the hand must have risen before the carried term pays
 CARRY_LAG = 0.01  # m, length scale of the carried term's lag of the object behind the hand
 # rad: the tilt of the object's body z axis from its start past which the toppled term counts
-# it knocked over (the topple probe's 45 deg; a pushed tall object that stays up rocks < 20)
+# it knocked over (the topple probe's default threshold)
 TOPPLE_TILT = np.radians(45.0)
 
 TERMS = (

@@ -15,7 +15,7 @@ Logs: runs/<name>/progress.csv and TensorBoard (every reward term separately, Fi
 periodic evaluation (lift success on the training objects only, never the unseen set) in
 eval.csv (with `eval_key_trials`, close-fingers recovery in eval_close_fingers.csv), a checkpoint
 every few minutes (checkpoint.pt, loaded with weights_only=True) and the best policy so far (by
-training-object lift success; `replaces_best`) in best/, every evaluated policy in
+training-object lift success; `selection.replaces_best`) in best/, every evaluated policy in
 policies/<steps>/. Ctrl-C (to the whole process group, workers included) saves and exits 0.
 """
 
