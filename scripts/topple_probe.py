@@ -21,7 +21,6 @@ speed, and counts the falls:
 from __future__ import annotations
 
 import argparse
-from types import SimpleNamespace
 
 import numpy as np
 
@@ -31,7 +30,7 @@ from grasp_msgs_py import actions, hand
 from grasp_msgs_py.services import REACTIVE_SPEED
 from grasp_policy_node.policy import LearnedPolicy, read_card
 from grasp_sim_node import reactive
-from grasp_sim_node.sim import GraspSim, quat_to_mat
+from grasp_sim_node.sim import GraspSim, body_z, tilt
 
 
 class StillHand:
@@ -53,11 +52,14 @@ class TiltRecorder:
         self.max_deg: np.ndarray | None = None
 
     def on_step(self, k: int, env, _action: np.ndarray) -> None:
-        z = quat_to_mat(env.sim.object_pose()[1])[:, :, 2]
+        self.record(k, env.sim)
+
+    def record(self, k: int, sim) -> None:
+        """After control step k of the simulation `sim` (a new batch at k = 0)."""
+        z = body_z(sim.object_pose()[1])
         if k == 0 or self.z0 is None:
             self.z0, self.max_deg = z, np.zeros(len(z))
-        cos = np.clip((z * self.z0).sum(1), -1.0, 1.0)
-        self.max_deg = np.maximum(self.max_deg, np.degrees(np.arccos(cos)))
+        self.max_deg = np.maximum(self.max_deg, np.degrees(tilt(z, self.z0)))
 
 
 PUSH_SETTLE_STEPS = 5  # control steps before the push
@@ -78,14 +80,13 @@ def pushed_alone(spec, speed: float, n: int, seed: int = 0) -> np.ndarray:
         rng.uniform(0.0, 2.0 * np.pi, n),
     )
     rec, still = TiltRecorder(), (np.zeros((n, 3)), np.zeros((n, 4)))
-    env = SimpleNamespace(sim=sim)
     for k in range(PUSH_SETTLE_STEPS + PUSH_WATCH_STEPS):
         if k == PUSH_SETTLE_STEPS:
             dv = np.array([reactive.push_vector(rng) for _ in range(n)])
             sim.push(np.arange(n), dv * speed / REACTIVE_SPEED)
         sim.set_command(*still)
         sim.step()
-        rec.on_step(k, env, None)
+        rec.record(k, sim)
     return rec.max_deg
 
 

@@ -48,7 +48,7 @@ from grasp_sim_node.grasp_state import relative_speed, secured_contacts
 from grasp_sim_node.object_spec import ObjectSpec
 from grasp_sim_node.placement import sample_placement
 from grasp_sim_node.reactive import hand_object_distance, push_vector
-from grasp_sim_node.sim import GraspSim, SimConfig, quat_to_mat
+from grasp_sim_node.sim import GraspSim, SimConfig, body_z, tilt
 
 
 def shake_steps(control_dt: float) -> int:
@@ -208,17 +208,13 @@ class GraspVecEnv:
         self.steps[ids] = 0
         self.returns[ids] = 0.0
         self.lift_ref[ids] = np.nan
-        self.start_z[ids] = self.object_z()[ids]
+        self.start_z[ids] = body_z(self.sim.object_pose()[1][ids])
         res = self._perceive(ids)
         self.obs[ids] = self._observation(res.obs, ids, self.sim.contacts())
         return self.obs[ids].copy()
 
     def reset(self) -> np.ndarray:
         return self.reset_envs(np.arange(self.n_envs))
-
-    def object_z(self) -> np.ndarray:
-        """Each env's object body z axis in the world (E, 3): upright objects' is vertical."""
-        return quat_to_mat(self.sim.object_pose()[1])[:, :, 2]
 
     # ------------------------------------------------------------------ stepping
     def _perceive(self, ids: np.ndarray) -> PerceptionResult:
@@ -291,7 +287,7 @@ class GraspVecEnv:
                 relative_speed=relative_speed(sim),
                 held=c.links >= lift.MIN_LINKS,
                 settle_speed=self.cfg.settle_speed,
-                tilt=np.arccos(np.clip((self.object_z() * self.start_z).sum(1), -1.0, 1.0)),
+                tilt=tilt(body_z(sim.object_pose()[1]), self.start_z),
             )
         )
         rew = reward.total_reward(terms, self.cfg.reward_scales)

@@ -708,6 +708,17 @@ def quat_to_mat(quat: np.ndarray) -> np.ndarray:
     )
 
 
+def body_z(quat: np.ndarray) -> np.ndarray:
+    """The body z axes (..., 3) in the world of unit quaternions (..., 4) w x y z: an upright
+    object's is vertical."""
+    return quat_to_mat(quat)[..., :, 2]
+
+
+def tilt(z: np.ndarray, z0: np.ndarray) -> np.ndarray:
+    """Angle (rad, ...) between unit axes z and z0 (..., 3): how far a body tipped."""
+    return np.arccos(np.clip((z * z0).sum(-1), -1.0, 1.0))
+
+
 def _rotate(quat: np.ndarray, v: np.ndarray) -> np.ndarray:
     """Rotate vectors v (..., 3) by unit quaternions (..., 4) w x y z."""
     w = quat[..., :1]
