@@ -371,6 +371,19 @@ def test_placement_is_in_the_area_and_clear_of_the_hand(cube):
         placement.sample_placement(rng, cube, motion="flying")
 
 
+def test_yaw_quaternions_are_the_wrists_yaw_rotations():
+    """hand.yaw_quat (the object's start orientation, the published palm pose) turns by the
+    same rotation as hand.yaw_matrix (the wrist's kinematics), batched or not."""
+    from grasp_msgs_py import hand
+
+    yaw = np.array([[0.0, 0.3], [-2.0, np.pi]])
+    q = hand.yaw_quat(yaw)
+    assert q.shape == (2, 2, 4)
+    np.testing.assert_allclose(np.linalg.norm(q, axis=-1), 1.0, atol=1e-15)
+    np.testing.assert_allclose(hand.quat_to_mat(q), hand.yaw_matrix(yaw), atol=1e-15)
+    np.testing.assert_allclose(hand.quat_to_mat(hand.yaw_quat(0.3)), hand.yaw_matrix(0.3))
+
+
 def test_a_lying_placement_turns_the_object_onto_its_side_on_the_ground():
     """orientation(yaw, tip): the yaw alone is the upright start's quaternion; a tip turns the
     body's z axis horizontal (a quarter turn about the axis at angle tip, then the yaw), and

@@ -117,6 +117,8 @@ class GraspVecEnv:
         self.shaking = np.zeros(n_envs, bool)
         # each env's object body z axis (world) at its episode's start (the toppled term's tilt)
         self.start_z = np.tile([0.0, 0.0, 1.0], (n_envs, 1))
+        # each env's secured-grasp contacts after its last step (the reward's and the infos')
+        self.secured = np.zeros(n_envs, bool)
 
     # ------------------------------------------------------------------ seeding / resets
     def seed(self, seed: int, env_index_offset: int = 0) -> None:
@@ -260,7 +262,7 @@ class GraspVecEnv:
         self.steps += 1
         res = self._perceive(np.arange(self.n_envs))
         c = sim.contacts()
-        secured = secured_contacts(c.inner_parts)
+        self.secured = secured = secured_contacts(c.inner_parts)
         object_vel = sim.object_vel()[:, :3]
         hand_rise = object_rise = None
         if lifting.any():
@@ -369,11 +371,10 @@ class GraspVecEnv:
         infos[e]["terminal_observation"] and their episode summary in infos[e]["episode"].
         """
         obs, rew, terminated, truncated, terms, c = self.advance(action)
-        secured = secured_contacts(c.inner_parts)
         infos: list[dict] = []
         for e in range(self.n_envs):
             info = {f"r/{k}": float(v[e]) for k, v in terms.items()}
-            info["secured_contacts"] = bool(secured[e])
+            info["secured_contacts"] = bool(self.secured[e])
             infos.append(info)
         done = np.flatnonzero(terminated | truncated)
         for e in done:

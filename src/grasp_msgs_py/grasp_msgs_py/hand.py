@@ -149,15 +149,24 @@ GRASP_PARTS = ("f1", "f2", "f3", "palm")
 
 
 # --- kinematics (numpy, batched) --------------------------------------------------------------
-def _quat_to_mat(q: tuple[float, float, float, float]) -> np.ndarray:
-    w, x, y, z = q
-    return np.array(
+def quat_to_mat(quat: np.ndarray) -> np.ndarray:
+    """Rotation matrices (..., 3, 3) of unit quaternions (..., 4) w x y z."""
+    w, x, y, z = np.moveaxis(np.asarray(quat, float), -1, 0)
+    return np.stack(
         [
-            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
-        ]
+            np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], -1),
+            np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], -1),
+            np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1),
+        ],
+        -2,
     )
+
+
+def yaw_quat(yaw: np.ndarray) -> np.ndarray:
+    """Unit quaternions (..., 4) w x y z of rotations by yaw angles (...) about world z."""
+    h = np.asarray(yaw, dtype=float) / 2.0
+    zero = np.zeros_like(h)
+    return np.stack([np.cos(h), zero, zero, np.sin(h)], -1)
 
 
 def _axis_angle(axis: tuple[float, float, float], angle: np.ndarray) -> np.ndarray:
@@ -183,7 +192,7 @@ def link_poses_palm(q: np.ndarray) -> dict[str, tuple[np.ndarray, np.ndarray]]:
     }
     for link in LINKS:
         r_par, p_par = poses[link.parent]
-        r_fix = _quat_to_mat(link.quat)
+        r_fix = quat_to_mat(link.quat)
         angle = q[..., FINGER_JOINTS.index(link.joint)]
         r_loc = r_fix @ _axis_angle(link.axis, angle)
         p = p_par + np.einsum("...ij,j->...i", r_par, np.asarray(link.pos))

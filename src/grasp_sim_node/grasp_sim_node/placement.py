@@ -17,9 +17,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from grasp_msgs_py import hand
+from grasp_msgs_py.hand import quat_to_mat, yaw_quat
 from grasp_msgs_py.services import MOTIONS, SLIDE, STATIC
 from grasp_sim_node.object_spec import ObjectSpec
-from grasp_sim_node.sim import quat_to_mat
 
 AREA_X = (0.0, 0.5)  # m, in front of the palm's home position
 AREA_Y = (-0.25, 0.25)
@@ -42,7 +42,7 @@ class Placement:
 def orientation(yaw: float, tip: float | None = None) -> np.ndarray:
     """The object's quaternion (4,) w x y z: `yaw` about world z, after (lying) a quarter turn
     about the body axis (cos tip, sin tip, 0)."""
-    qz = np.array([np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2)])
+    qz = yaw_quat(yaw)
     if tip is None:
         return qz
     s = np.sin(np.pi / 4)

@@ -14,6 +14,7 @@ import mujoco.batch
 import numpy as np
 
 from grasp_msgs_py import contract, hand
+from grasp_msgs_py.hand import quat_to_mat, yaw_quat
 from grasp_sim_node import scene
 from grasp_sim_node.cameras import DEFAULT_CAMERAS, CameraRig, CameraSpec, row_slots
 from grasp_sim_node.object_rays import ObjectRays
@@ -226,7 +227,7 @@ class GraspSim:
         obj_index = np.asarray(obj_index, dtype=np.int64)
         yaw = np.zeros(k) if obj_yaw is None else np.asarray(obj_yaw, float)
         z = np.zeros(k) if obj_z is None else np.asarray(obj_z, float)
-        quat = np.stack([np.cos(yaw / 2), np.zeros(k), np.zeros(k), np.sin(yaw / 2)], 1)
+        quat = yaw_quat(yaw)
         if obj_quat is not None:
             quat = np.asarray(obj_quat, float).reshape(k, 4)
         for row, (oi, xy, zz) in enumerate(zip(obj_index, obj_xy, z, strict=True)):
@@ -693,19 +694,6 @@ class GraspSim:
     def get_data(self, env: int = 0) -> mujoco.MjData:
         """A full MjData of one environment (for rendering or debugging)."""
         return self.batch.get_data(env)
-
-
-def quat_to_mat(quat: np.ndarray) -> np.ndarray:
-    """Rotation matrices (..., 3, 3) of unit quaternions (..., 4) w x y z."""
-    w, x, y, z = np.moveaxis(np.asarray(quat, float), -1, 0)
-    return np.stack(
-        [
-            np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], -1),
-            np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], -1),
-            np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1),
-        ],
-        -2,
-    )
 
 
 def body_z(quat: np.ndarray) -> np.ndarray:

@@ -61,7 +61,6 @@ from __future__ import annotations
 import ctypes
 import gc
 import json
-import math
 import threading
 import time
 from collections import OrderedDict
@@ -92,10 +91,6 @@ NS = 1_000_000_000
 # before its first frame goes out: a frame that overtook the info would be perceived with the
 # last episode's object and filters, and the stack would part ways with the offline episode.
 INFO_ACK_WAIT_S = 0.5
-
-
-def _yaw_quat(yaw: float) -> np.ndarray:
-    return np.array([math.cos(yaw / 2.0), 0.0, 0.0, math.sin(yaw / 2.0)])
 
 
 @dataclass
@@ -629,8 +624,8 @@ class SimNode(Node):
         self.pub_clock.publish(ClockMsg(clock=stamp))
         self.pub_js.publish(cv.joint_state_to_msg(hand.ALL_JOINTS, *sim.joint_state(), stamp))
         _, pos = sim.palm_pose()
-        yaw = float(sim.wrist_q()[0, 3])
-        self.pub_palm.publish(cv.pose_to_msg(pos[0], _yaw_quat(yaw), contract.WORLD_FRAME, stamp))
+        quat = hand.yaw_quat(sim.wrist_q()[0, 3])
+        self.pub_palm.publish(cv.pose_to_msg(pos[0], quat, contract.WORLD_FRAME, stamp))
         opos, oquat = sim.object_pose()
         if np.isfinite(opos).all() and np.isfinite(oquat).all():
             q = oquat[0] / np.linalg.norm(oquat[0])
