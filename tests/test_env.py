@@ -43,6 +43,7 @@ def test_observation_layout_and_spaces(specs):
         "r/approach",
         "r/carried",
         "r/outer_contact",
+        "r/reopen_outer",
         "r/toppled",
     }
 
@@ -213,6 +214,36 @@ def test_outer_contact_term_follows_the_back_surface_contacts(specs):
     assert any(seen)
 
 
+def test_reopen_outer_term_is_the_trial_runners_reopening_collision(specs):
+    """The env's reopening phase is the trial runner's (`episode.GraspTracker`, which the gate's
+    clean reopen reads): from a key start until every proximal joint is below 0.5 rad. The
+    term is -1 on the phase's steps with an outer-surface contact and 0 after it; a normal
+    start has no phase."""
+    from grasp_sim_node.episode import PROX, GraspTracker
+
+    cfg = EnvConfig(reward_scales={"outer_contact": 1.0, "reopen_outer": 1.0})
+    env = GraspVecEnv(2, cfg, seed=1, objects=specs)
+    env.force_start(0, obj=0, kind="close_fingers")
+    env.force_start(1, obj=0, kind="normal", motion="static")
+    env.reset()
+    assert env.reopening.tolist() == [True, False]
+    track = GraspTracker(1, env.sim.control_dt, failure_at_start=True)
+    paid, phase = 0, []
+    for _ in range(25):
+        _, _, _, _, infos = env.step(np.zeros((2, 7)))
+        c = env.last_contacts
+        was = bool(track.reopening[0])
+        track.update(0.0, np.zeros(1, bool), c.outer[:1], env.sim.finger_q()[:1, PROX])
+        want = -1.0 if (c.outer[0] and was) else 0.0
+        assert infos[0]["r/reopen_outer"] == want
+        assert infos[1]["r/reopen_outer"] == 0.0
+        assert env.reopening[0] == track.reopening[0]
+        paid += want < 0
+        phase.append(was)
+    assert paid and bool(track.reopen_outer[0])  # the naive reopening hits the object
+    assert phase[0] and not phase[-1]  # ... and the hand does reopen
+
+
 def test_toppled_term_counts_an_object_knocked_over_not_one_started_lying():
     """A tall object pushed away from the still hand falls: the term turns -1 once it has
     tipped past 45 deg from its start and stays so; a lying start is measured from lying."""
@@ -350,6 +381,7 @@ def test_training_push_fires_once_when_the_hand_comes_near(specs):
                 pushed_at[e] = k
                 jump = env.sim.object_vel()[e, :3] - before[e]
                 assert np.linalg.norm(jump[:2]) > 0.5 * REACTIVE_SPEED, jump
+                assert env.reopening[e]  # the trial runner's failure event: a reopening phase
         if all(p is not None for p in pushed_at):
             break
     assert all(p is not None for p in pushed_at), "the hand never came near"

@@ -153,6 +153,15 @@ def test_outer_contact_is_minus_one_while_a_back_surface_touches():
     assert t["outer_contact"].tolist() == [-1.0, 0.0, -1.0]
 
 
+def test_reopen_outer_counts_back_surface_contacts_only_while_the_hand_reopens():
+    outer = np.array([True, False, True, True])
+    assert reward.reward_terms(inputs(4, outer_contact=outer))["reopen_outer"].tolist() == [0.0] * 4
+    reopening = np.array([True, True, False, True])
+    t = reward.reward_terms(inputs(4, outer_contact=outer, reopening=reopening))
+    assert t["reopen_outer"].tolist() == [-1.0, 0.0, 0.0, -1.0]
+    assert t["outer_contact"].tolist() == [-1.0, 0.0, -1.0, -1.0]
+
+
 def test_toppled_is_minus_one_while_the_object_lies_knocked_over_and_not_held():
     assert reward.reward_terms(inputs(3))["toppled"].tolist() == [0.0, 0.0, 0.0]  # no tilt given
     tilt = np.radians([0.0, 44.0, 46.0, 90.0, 90.0])

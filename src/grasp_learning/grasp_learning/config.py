@@ -31,6 +31,7 @@ EXTRA_REWARD_SCALES = {
     "approach": 0.0,  # exp(-mean_i d_i / 0.1 m): a reach signal that lasts from 30 cm away
     "carried": 0.0,  # in the training lift phase: exp(-lag / 1 cm) of the object behind the hand
     "outer_contact": 0.0,  # -1 while the back of a finger or of the palm touches the object
+    "reopen_outer": 0.0,  # outer_contact, only while the hand reopens after a failure
     "toppled": 0.0,  # -1 while the object, not held, is tilted past TOPPLE_TILT from its start
 }
 

@@ -119,6 +119,9 @@ class GraspVecEnv:
         self.start_z = np.tile([0.0, 0.0, 1.0], (n_envs, 1))
         # each env's secured-grasp contacts after its last step (the reward's and the infos')
         self.secured = np.zeros(n_envs, bool)
+        # each env's hand reopens after a failure (a key start or a training push) until every
+        # proximal joint is below episode.REOPENED_ANGLE (the reopen_outer term's phase)
+        self.reopening = np.zeros(n_envs, bool)
 
     # ------------------------------------------------------------------ seeding / resets
     def seed(self, seed: int, env_index_offset: int = 0) -> None:
@@ -202,6 +205,7 @@ class GraspVecEnv:
                 self.sim, int(e), self.starts[e].obj, start, self.cfg.action
             )
             self.push_armed[e] = np.nan if start.push is None else start.push
+            self.reopening[e] = start.key is not None
             self.shaking[e] = self.starts[e].shake
         self.perception.set_object_color(self.obj_rgb[[self.starts[e].obj for e in ids]], ids)
         q = self.sim.finger_q()[ids]
@@ -286,6 +290,7 @@ class GraspVecEnv:
                 hand_rise=hand_rise,
                 object_rise=object_rise,
                 outer_contact=c.outer,
+                reopening=self.reopening.copy(),
                 relative_speed=relative_speed(sim),
                 held=c.links >= lift.MIN_LINKS,
                 settle_speed=self.cfg.settle_speed,
@@ -293,6 +298,7 @@ class GraspVecEnv:
             )
         )
         rew = reward.total_reward(terms, self.cfg.reward_scales)
+        self.reopening &= ~episode.reopened(sim.finger_q()[:, episode.PROX])
         self.returns += rew
         terminated = np.zeros(self.n_envs, bool)
         if self.cfg.terminate_on_self_collision:
@@ -337,6 +343,7 @@ class GraspVecEnv:
         for e in cand[hand_object_distance(self.sim, cand) < REACTIVE_DISTANCE]:
             self.sim.push([e], self.push_armed[e][None])
             self.push_armed[e] = np.nan
+            self.reopening[e] = True  # the trial runner's failure event
 
     def _lift_command(self, lifting: np.ndarray) -> None:
         """The lift test's wrist motion for the envs in their lift phase: LIFT_SPEED until the

@@ -44,6 +44,7 @@ TERMS = (
     "approach",
     "carried",
     "outer_contact",
+    "reopen_outer",
     "toppled",
 )
 
@@ -65,6 +66,8 @@ class RewardInputs:
     hand_rise: np.ndarray | None = None  # (E,) m the wrist rose in the lift phase (nan: none)
     object_rise: np.ndarray | None = None  # (E,) m the object's centre of mass rose meanwhile
     outer_contact: np.ndarray | None = None  # (E,) bool, a finger's or the palm's back touches
+    reopening: np.ndarray | None = None  # (E,) bool, the hand reopens after a failure (the trial
+    # runner's phase: from a key start or a push until every proximal joint is below 0.5 rad)
     relative_speed: np.ndarray | None = None  # (E,) m/s, the object's speed relative to the hand
     held: np.ndarray | None = None  # (E,) bool, it touches as many hand links as the lift test asks
     tilt: np.ndarray | None = None  # (E,) rad, the object's body z axis from its start's
@@ -213,6 +216,13 @@ def reward_terms(x: RewardInputs) -> dict[str, np.ndarray]:
         # trial runner counts as a collision while reopening)
         "outer_contact": (
             np.zeros(len(seen)) if x.outer_contact is None else -x.outer_contact.astype(float)
+        ),
+        # extra: the same, only while the hand reopens: the collision the gate's clean reopen
+        # counts, paid on its own scale
+        "reopen_outer": (
+            np.zeros(len(seen))
+            if x.outer_contact is None or x.reopening is None
+            else -(x.outer_contact & x.reopening).astype(float)
         ),
         # extra: -1 while the object lies knocked over (tilted past TOPPLE_TILT from its start)
         # and the hand does not hold it: the hand that knocks a tall object over has lost it

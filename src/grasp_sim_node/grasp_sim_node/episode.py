@@ -139,6 +139,12 @@ def apply_start(
 
 
 # --------------------------------------------------------------------------------- the grasp
+def reopened(prox: np.ndarray) -> np.ndarray:
+    """Whether each hand (E,) has reopened: every proximal joint angle (E, 3) below
+    REOPENED_ANGLE; the reopening phase after a failure ends here."""
+    return (np.asarray(prox) < REOPENED_ANGLE).all(1)
+
+
 def secure_now(sim: GraspSim, inner_parts: np.ndarray) -> np.ndarray:
     """The secured-grasp condition at this instant (E,): contacts and relative speed."""
     return secured_contacts(inner_parts) & (relative_speed(sim) < SECURE_SPEED)
@@ -168,7 +174,7 @@ class GraspTracker:
         self.outer |= outer
         self.reopen_outer |= outer & self.reopening
         if prox is not None:
-            self.reopening &= ~(np.asarray(prox) < REOPENED_ANGLE).all(1)
+            self.reopening &= ~reopened(prox)
         self.hold = np.where(secure_now, self.hold + self.dt, 0.0)
         new = (self.hold >= SECURE_HOLD - 1e-9) & np.isnan(self.secured_at)
         if self.needs_failure:
