@@ -55,6 +55,35 @@ def test_backoff_expert_overrides_the_first_steps_only_and_resets():
     np.testing.assert_array_equal(off(obs), 0.1)
 
 
+def test_open_still_keeps_the_wrist_still_and_opens_until_each_hand_has_reopened():
+    """After the back-off each row's wrist stays still with every finger's target open until
+    its proximal joints (the observation's q) are all below the reopened angle; from then on,
+    even if they close again, the inner policy acts."""
+    from grasp_msgs_py import obs_layout
+    from grasp_sim_node.episode import PROX, REOPENED_ANGLE
+
+    def obs_with(prox: list[list[float]]) -> np.ndarray:
+        obs = np.zeros((len(prox), obs_layout.SIZE))
+        q = np.zeros((len(prox), obs_layout.SLICES["q"].stop - obs_layout.SLICES["q"].start))
+        q[:, PROX] = prox
+        obs[:, obs_layout.SLICES["q"]] = q
+        return obs
+
+    ex = reopen_demo.BackoffExpert(Constant(0.25), steps=1, open_still=True)
+    ex.reset()
+    closed, low = 2.0, REOPENED_ANGLE - 0.01
+    np.testing.assert_array_equal(ex(obs_with([[closed] * 3] * 2)), reopen_demo.backoff_action(2))
+    a = ex(obs_with([[closed] * 3, [low, low, closed]]))  # neither has reopened
+    np.testing.assert_array_equal(a, reopen_demo.open_still_action(2))
+    v, f = actions.to_physical(a)
+    assert not v.any() and not f.any()
+    a = ex(obs_with([[low] * 3, [low, low, closed]]))  # the first has
+    np.testing.assert_array_equal(a[0], 0.25)
+    np.testing.assert_array_equal(a[1], reopen_demo.open_still_action(1)[0])
+    a = ex(obs_with([[closed] * 3, [low] * 3]))  # the first closes again: the policy's
+    np.testing.assert_array_equal(a, 0.25)
+
+
 @pytest.mark.slow
 def test_fine_tune_fits_the_demonstrations_and_writes_a_loadable_model(tmp_path):
     cfg = load_env_config(None, read_card(SHIPPED))

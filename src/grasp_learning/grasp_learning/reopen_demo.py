@@ -44,7 +44,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from grasp_msgs_py import actions
+from grasp_msgs_py import actions, obs_layout
 from grasp_msgs_py.services import CLOSE_FINGERS, NORMAL
 from grasp_sim_node.grasp_state import secured_contacts
 
@@ -117,22 +117,45 @@ def backoff_action(n: int) -> np.ndarray:
     return a
 
 
+def open_still_action(n: int) -> np.ndarray:
+    """The expert's normalised action while the hand reopens after backing off (n, 7): the
+    wrist still, spread 0, every finger's target open."""
+    return np.zeros((n, actions.ACTION_SIZE))
+
+
 class BackoffExpert:
     """A policy (trial-runner interface) that backs off for `steps` control steps from the start
-    of every close-fingers trial, then acts as `inner`. For probes: `scripts/backoff_probe.py`."""
+    of every close-fingers trial, then acts as `inner`; with `open_still`, between the two it
+    holds the wrist still and opens the fingers until the hand has reopened (every proximal
+    joint below `episode.REOPENED_ANGLE`, read from the observation's filtered angles). For
+    probes: `scripts/backoff_probe.py`."""
 
-    def __init__(self, inner, steps: int, close_fingers: bool = True):
-        self.inner, self.steps, self.active = inner, steps, close_fingers
+    def __init__(self, inner, steps: int, close_fingers: bool = True, open_still: bool = False):
+        self.inner, self.steps, self.active, self.open_still = (
+            inner,
+            steps,
+            close_fingers,
+            open_still,
+        )
         self.k = 0
+        self.opened: np.ndarray | None = None
 
     def reset(self, env_ids: np.ndarray | None = None) -> None:
         self.inner.reset(env_ids)
         self.k = 0
+        self.opened = None
 
     def __call__(self, obs: np.ndarray) -> np.ndarray:
+        from grasp_sim_node.episode import PROX, reopened
+
         a = np.asarray(self.inner(obs), dtype=float)
+        if self.opened is None:
+            self.opened = np.zeros(len(a), bool)
         if self.active and self.k < self.steps:
             a = backoff_action(len(a))
+        elif self.active and self.open_still:
+            self.opened |= reopened(np.asarray(obs)[:, obs_layout.SLICES["q"]][:, PROX])
+            a[~self.opened] = open_still_action(int((~self.opened).sum()))
         self.k += 1
         return a
 
