@@ -153,3 +153,38 @@ def test_the_expert_keeps_the_wrist_still_once_secured_contacts_have_held(monkey
     off = reopen_demo.DemoConfig(n_envs=2, steps_per_round=5)
     *_, none = reopen_demo.collect(GraspVecEnv(2, cfg, seed=3), policy, policy.actor, off, True)
     assert not none.any()
+
+
+def test_the_expert_opens_with_the_wrist_still_until_the_hand_has_reopened():
+    """open_still: at a close-fingers start, after the back-off steps, the labels are the
+    open-still action exactly while the env's reopening phase lasts, and count as demonstrated;
+    normal starts keep the policy's labels."""
+    from grasp_learning.env import GraspVecEnv
+
+    cfg = load_env_config(None, read_card(SHIPPED))
+    cfg.objects = ("cube",)
+    cfg.p_carried = cfg.p_push = cfg.p_shallow_grasp = 0.0
+    policy = LearnedPolicy(SHIPPED)
+    env = GraspVecEnv(2, cfg, seed=3)
+    env.force_start(0, obj=0, kind="close_fingers")
+    env.force_start(1, obj=0, kind="normal", motion="static")
+    phase = []
+    real_step = env.step
+
+    def step(a):
+        phase.append(env.reopening.copy())
+        return real_step(a)
+
+    env.step = step
+    dc = reopen_demo.DemoConfig(n_envs=2, steps_per_round=30, backoff_steps=2, open_still=True)
+    x, y, demo, _ = reopen_demo.collect(env, policy, policy.actor, dc, use_expert=True)
+    phase = np.array(phase)
+    opening = phase[:, 0] & (np.arange(30) >= 2)
+    assert opening[2] and not opening[-1]  # the hand reopens within the round
+    y, demo = y.reshape(30, 2, -1), demo.reshape(30, 2)
+    np.testing.assert_array_equal(y[:2, 0], reopen_demo.backoff_action(2))
+    np.testing.assert_array_equal(y[opening, 0], reopen_demo.open_still_action(int(opening.sum())))
+    assert demo[:, 0].tolist() == ((np.arange(30) < 2) | opening).tolist()
+    assert not demo[:, 1].any()
+    with pytest.raises(ValueError, match="open_still"):
+        reopen_demo.DemoConfig(open_still=1).validate()

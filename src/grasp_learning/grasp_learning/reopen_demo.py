@@ -12,6 +12,10 @@ module teaches it to the network by DAgger (Ross et al., 2011) with a composite 
   wrist moves straight back along the palm normal at full speed, fingers 1 and 2 stay curled and
   finger 3 goes to the top of its action range; after that, and in every other episode, the
   expert is the original policy itself (its deterministic mean);
+- with `open_still`, after the back-off the expert keeps the wrist still and opens every finger
+  until the hand has reopened (the trial runner's reopening phase): the rate-limited fingers
+  take about 0.7 s to open from a close-fingers start, and a wrist that drives forward
+  meanwhile touches the object with the finger backs, which the gate's clean reopen counts;
 - with `still_while_held`, the expert also keeps the wrist still while it holds: wherever the
   secured-grasp contacts (`grasp_state.secured_contacts`) have held `still_after` control steps,
   its wrist command is zero (fingers as the policy's). The gate counts a lift as a recovery only
@@ -81,12 +85,15 @@ class DemoConfig:
     """the expert's wrist command is zero while the secured-grasp contacts hold"""
     still_after: int = 2
     """control steps those contacts must have held before the wrist stops"""
+    open_still: bool = False
+    """after the back-off, the expert keeps the wrist still and opens every finger until the
+    hand has reopened (the env's reopening phase: every proximal joint below 0.5 rad); these
+    steps count as demonstrated"""
 
     def validate(self) -> None:
-        if not isinstance(self.still_while_held, bool):
-            raise ValueError(
-                f"still_while_held must be true or false, not {self.still_while_held!r}"
-            )
+        for name in ("still_while_held", "open_still"):
+            if not isinstance(getattr(self, name), bool):
+                raise ValueError(f"{name} must be true or false, not {getattr(self, name)!r}")
         for name in (
             "backoff_steps",
             "n_envs",
@@ -203,10 +210,13 @@ def collect(
         held[fresh] = 0
         armed[fresh] = (kinds[fresh] == NORMAL) & (rng.random(int(fresh.sum())) < dc.p_push)
         acting = steps < env.cfg.max_steps  # the frozen lift phase ignores actions
-        is_demo = (kinds == CLOSE_FINGERS) & (steps < dc.backoff_steps)
+        backing = (kinds == CLOSE_FINGERS) & (steps < dc.backoff_steps)
+        opening = dc.open_still & (kinds == CLOSE_FINGERS) & ~backing & env.reopening
+        is_demo = backing | opening
         is_still = dc.still_while_held & ~is_demo & (held >= dc.still_after)
         label = _mean(policy.actor, policy, obs)
-        label[is_demo] = backoff_action(int(is_demo.sum()))
+        label[backing] = backoff_action(int(backing.sum()))
+        label[opening] = open_still_action(int(opening.sum()))
         label[is_still, :3] = 0.0  # vx, vy, wyaw
         xs.append(obs[acting])
         ys.append(label[acting])
@@ -328,6 +338,7 @@ def run(model_dir: Path, env_cfg, out: Path, dc: DemoConfig, log=print, stop=Non
             "wall_s": time.time() - t0,
             "git_commit": git_commit(),
             "method": "DAgger with a back-off-then-original-policy expert"
+            + (", the wrist still while the hand reopens" if dc.open_still else "")
             + (", the wrist still while held" if dc.still_while_held else "")
             + " (grasp_learning.reopen_demo)",
         }
