@@ -138,12 +138,8 @@ class BackoffExpert:
     probes: `scripts/backoff_probe.py`."""
 
     def __init__(self, inner, steps: int, close_fingers: bool = True, open_still: bool = False):
-        self.inner, self.steps, self.active, self.open_still = (
-            inner,
-            steps,
-            close_fingers,
-            open_still,
-        )
+        self.inner, self.steps = inner, steps
+        self.active, self.open_still = close_fingers, open_still
         self.k = 0
         self.opened: np.ndarray | None = None
 
