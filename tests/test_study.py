@@ -75,6 +75,7 @@ def test_rows_derive_from_the_recipe_by_one_switch():
     assert paper["env"]["p_close_fingers"] == base["env"]["p_close_fingers"]
     assert paper["env"]["p_push"] == 0.0 and paper["demo_at"] == 0  # static objects, reward only
     assert paper["env"]["p_lying"] == 0.0  # standing upright
+    assert paper["scripted_start"] is None  # from random weights
     assert paper["learning_rate"] == base["learning_rate"] and paper["n_envs"] == base["n_envs"]
     # the plan: seed 1 of each row, seed 2 of the complete recipe; one directory each
     jobs = study.plan(recipe, Path("runs/study"), [r.name for r in study.ROWS], None, 1000, 10)

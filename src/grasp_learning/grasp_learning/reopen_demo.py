@@ -227,24 +227,39 @@ def collect(
     return tuple(np.concatenate(z) for z in (xs, ys, demo, still))
 
 
-def fit(learner, policy, x, y, demo, dc: DemoConfig, rng: np.random.Generator, stop=None) -> float:
-    """Weighted least squares of the learner's mean on the labels; returns the last epoch's
-    loss. Demonstrated steps carry `demo_share` of the weight, the others the rest."""
+def demo_weights(demo: np.ndarray, share: float) -> np.ndarray:
+    """Per-sample weights (mean 1) that give the demonstrated steps `share` of the loss."""
     n_demo = max(int(demo.sum()), 1)
     n_rest = max(len(demo) - n_demo, 1)
-    w = np.where(demo, dc.demo_share / n_demo, (1.0 - dc.demo_share) / n_rest) * len(demo)
-    xt = torch.as_tensor(policy.normalize(x.astype(np.float64)), dtype=torch.float32)
+    return np.where(demo, share / n_demo, (1.0 - share) / n_rest) * len(demo)
+
+
+def fit(
+    learner,
+    z: np.ndarray,
+    y: np.ndarray,
+    w: np.ndarray,
+    *,
+    epochs: int,
+    batch_size: int,
+    learning_rate: float,
+    rng: np.random.Generator,
+    stop=None,
+) -> float:
+    """Weighted least squares of the learner's mean on the labels y for the normalised
+    observations z (per-sample weights w); returns the last epoch's loss."""
+    xt = torch.as_tensor(z, dtype=torch.float32)
     yt = torch.as_tensor(y, dtype=torch.float32)
     wt = torch.as_tensor(w, dtype=torch.float32)
-    opt = torch.optim.Adam(learner.parameters(), lr=dc.learning_rate)
+    opt = torch.optim.Adam(learner.parameters(), lr=learning_rate)
     learner.train()
     loss_sum = 0.0
-    for _ in range(dc.epochs):
+    for _ in range(epochs):
         _check(stop)
-        order = rng.permutation(len(x))
+        order = rng.permutation(len(z))
         loss_sum, count = 0.0, 0
-        for i in range(0, len(order), dc.batch_size):
-            b = torch.as_tensor(order[i : i + dc.batch_size])
+        for i in range(0, len(order), batch_size):
+            b = torch.as_tensor(order[i : i + batch_size])
             err = ((learner(xt[b]) - yt[b]) ** 2).sum(1)
             loss = (wt[b] * err).mean()
             opt.zero_grad()
@@ -305,7 +320,17 @@ def run(model_dir: Path, env_cfg, out: Path, dc: DemoConfig, log=print, stop=Non
         )
         data.append((x, y, demo, still))
         xa, ya, da, sa = (np.concatenate(p) for p in zip(*data, strict=True))
-        loss = fit(learner, policy, xa, ya, da, dc, rng, stop=stop)
+        loss = fit(
+            learner,
+            policy.normalize(xa.astype(np.float64)),
+            ya,
+            demo_weights(da, dc.demo_share),
+            epochs=dc.epochs,
+            batch_size=dc.batch_size,
+            learning_rate=dc.learning_rate,
+            rng=rng,
+            stop=stop,
+        )
         # how far the learner is from its labels on the demonstrated steps (normalised units)
         gap = (
             float(np.abs(_mean(learner, policy, xa[da]).clip(-1, 1) - ya[da]).mean())

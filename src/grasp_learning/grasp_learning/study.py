@@ -120,6 +120,7 @@ def _paper_only(d: dict) -> None:
     d["env"]["p_push"] = d["env"]["p_lying"] = 0.0  # the paper trains on static upright objects
     _drop_schedule(d, ["env.p_push", "env.p_lying"])
     d["demo_at"] = 0  # and learns recovery from the reward alone
+    d["scripted_start"] = None  # from random weights, as the paper's PPO
 
 
 def _unchanged(d: dict) -> None:
@@ -896,6 +897,10 @@ def kept_parts(recipe: dict) -> str:
         + (", its expert's wrist still while it holds" if demo.get("still_while_held") else "")
         + ")"
         if recipe.get("demo_at")
+        else "",
+        "the scripted start (`scripted_start`: the actor cloned from the scripted baseline "
+        "before PPO)"
+        if recipe.get("scripted_start") is not None
         else "",
     ]
     return _and([p for p in parts if p])

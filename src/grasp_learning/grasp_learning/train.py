@@ -101,6 +101,10 @@ class TrainConfig:
     select_tolerance: float = 0.0
     """evaluations whose lift is within this of the best lift so far count as tied; among
     tied ones the highest close-fingers recovery (then the latest) is best/"""
+    scripted_start: dict | None = None
+    """settings of the scripted start by `scripted_start.ScriptedStartConfig` field (seed: the
+    run's unless set), run once before the first rollout: the actor cloned from the scripted
+    baseline by DAgger; None: PPO from random weights"""
     demo_at: int = 0
     """env step at which the back-off demonstration stage runs, once (0: never): DAgger
     (`grasp_learning.reopen_demo`) whose expert backs the wrist off at close-fingers starts, a
@@ -154,6 +158,7 @@ class TrainConfig:
         if not isinstance(self.demo_at, int) or isinstance(self.demo_at, bool) or self.demo_at < 0:
             raise ValueError(f"demo_at must be an env step >= 0, not {self.demo_at!r}")
         demo_config(self)
+        scripted_start_config(self)
         self.env.validate()
 
     @classmethod
@@ -377,6 +382,27 @@ def demo_config(cfg: TrainConfig):
     dc = DemoConfig(**{"seed": cfg.seed, **cfg.demo})
     dc.validate()
     return dc
+
+
+def scripted_start_config(cfg: TrainConfig):
+    """The scripted start's `ScriptedStartConfig` (None: none); a field it lacks or a value it
+    refuses names itself."""
+    from grasp_learning.scripted_start import ScriptedStartConfig
+
+    if cfg.scripted_start is None:
+        return None
+    if not isinstance(cfg.scripted_start, dict):
+        raise ValueError(f"scripted_start must be an object or null, not {cfg.scripted_start!r}")
+    known = {f.name for f in dataclasses.fields(ScriptedStartConfig)}
+    bad = sorted(set(cfg.scripted_start) - known)
+    if bad:
+        raise ValueError(f"scripted_start: unknown fields {bad}; known: {sorted(known)}")
+    sc = ScriptedStartConfig(**{"seed": cfg.seed, **cfg.scripted_start})
+    try:
+        sc.validate()
+    except ValueError as e:
+        raise ValueError(f"scripted_start: {e}") from e
+    return sc
 
 
 def run_demo_stage(
@@ -668,9 +694,31 @@ def train(
 
     old = signal.signal(signal.SIGINT, on_signal), signal.signal(signal.SIGTERM, on_signal)
     try:
+        sc = scripted_start_config(cfg)
+        if sc is not None and model.num_timesteps == 0 and state.get("scripted_start") is None:
+            from grasp_learning import scripted_start
+
+            env_cfg = dataclasses.replace(cfg.env, reward_scales=dict(cfg.env.reward_scales))
+            schedule_env(env_cfg, sched.env_values(0))
+            try:
+                out = scripted_start.run(
+                    model,
+                    venv.obs_rms,
+                    env_cfg,
+                    sc,
+                    cfg.clip_obs,
+                    log=print,
+                    stop=lambda: stop["now"],
+                )
+            except Stopped:
+                print("scripted start: stopped, not applied (it reruns on --resume)")
+            else:
+                state["scripted_start"] = out
+                state["wall_s"] += out["wall_s"]  # the run's wall time includes the stage
+                print(f"scripted start: {out['wall_s']:.0f} s")
         apply_schedule()  # before SB3's first reset draws the first episodes
         remaining = cfg.total_timesteps - model.num_timesteps
-        if remaining > 0:
+        if remaining > 0 and not stop["now"]:
             monitor = Monitor()
             model.learn(
                 remaining, callback=monitor, reset_num_timesteps=not resume, progress_bar=False
