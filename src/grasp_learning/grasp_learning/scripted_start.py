@@ -74,13 +74,16 @@ def normalise(x: np.ndarray, mean: np.ndarray, var: np.ndarray, clip_obs: float)
     return np.clip((x - mean) / np.sqrt(var + EPSILON), -clip_obs, clip_obs)
 
 
-def collect(env, expert, learner, stats, clip_obs: float, sc: ScriptedStartConfig, use_expert):
+def collect(
+    env, expert, learner, stats, clip_obs: float, sc: ScriptedStartConfig, use_expert, stop=None
+):
     """One round: (observations, expert labels) of every interaction step of `env`'s rollouts,
     executing the expert (`use_expert`) or the learner under the statistics `stats` (mean,
-    var)."""
+    var); `stop()` is checked at every step."""
     xs, ys = [], []
     obs = env.reset()
     for _ in range(sc.steps_per_round):
+        _check(stop)
         fresh = np.flatnonzero(env.steps == 0)
         if len(fresh):
             expert.reset(fresh)
@@ -120,8 +123,7 @@ def run(model, obs_rms, env_cfg, sc: ScriptedStartConfig, clip_obs: float, log=p
     xs, ys, history = [], [], []
     stats = (np.zeros(obs_layout.SIZE), np.ones(obs_layout.SIZE))
     for r in range(sc.rounds):
-        _check(stop)
-        x, y = collect(env, expert, learner, stats, clip_obs, sc, use_expert=(r == 0))
+        x, y = collect(env, expert, learner, stats, clip_obs, sc, r == 0, stop=stop)
         xs.append(x)
         ys.append(y)
         xa, ya = np.concatenate(xs), np.concatenate(ys)
