@@ -375,13 +375,22 @@ def demo_config(cfg: TrainConfig):
     a field it lacks or a value it refuses names itself."""
     from grasp_learning.reopen_demo import DemoConfig
 
-    known = {f.name for f in dataclasses.fields(DemoConfig)}
-    bad = sorted(set(cfg.demo) - known)
+    return _stage_settings(DemoConfig, cfg.demo, cfg.seed, "demo")
+
+
+def _stage_settings(cls, given: dict, seed: int, name: str):
+    """A stage's settings (`cls`, a dataclass with `validate`) from its config section `name`,
+    the seed the run's unless set; an unknown field or a refused value names both."""
+    known = {f.name for f in dataclasses.fields(cls)}
+    bad = sorted(set(given) - known)
     if bad:
-        raise ValueError(f"demo: unknown fields {bad}; known: {sorted(known)}")
-    dc = DemoConfig(**{"seed": cfg.seed, **cfg.demo})
-    dc.validate()
-    return dc
+        raise ValueError(f"{name}: unknown fields {bad}; known: {sorted(known)}")
+    settings = cls(**{"seed": seed, **given})
+    try:
+        settings.validate()
+    except ValueError as e:
+        raise ValueError(f"{name}: {e}") from e
+    return settings
 
 
 def scripted_start_config(cfg: TrainConfig):
@@ -393,16 +402,7 @@ def scripted_start_config(cfg: TrainConfig):
         return None
     if not isinstance(cfg.scripted_start, dict):
         raise ValueError(f"scripted_start must be an object or null, not {cfg.scripted_start!r}")
-    known = {f.name for f in dataclasses.fields(ScriptedStartConfig)}
-    bad = sorted(set(cfg.scripted_start) - known)
-    if bad:
-        raise ValueError(f"scripted_start: unknown fields {bad}; known: {sorted(known)}")
-    sc = ScriptedStartConfig(**{"seed": cfg.seed, **cfg.scripted_start})
-    try:
-        sc.validate()
-    except ValueError as e:
-        raise ValueError(f"scripted_start: {e}") from e
-    return sc
+    return _stage_settings(ScriptedStartConfig, cfg.scripted_start, cfg.seed, "scripted_start")
 
 
 def run_demo_stage(
@@ -460,6 +460,13 @@ def train(
         "learning_rate", model.num_timesteps, cfg.learning_rate
     )
     model.clip_range = lambda _: sched.value("clip_range", model.num_timesteps, cfg.clip_range)
+
+    def env_at(n: int) -> EnvConfig:
+        """A copy of the env config with its scheduled values at env step n (for a stage's own
+        environments)."""
+        env_cfg = dataclasses.replace(cfg.env, reward_scales=dict(cfg.env.reward_scales))
+        schedule_env(env_cfg, sched.env_values(n))
+        return env_cfg
 
     def apply_schedule() -> dict[str, float]:
         """Set the scheduled values for the coming rollout; returns what the envs now use."""
@@ -610,15 +617,13 @@ def train(
             if cfg.demo_at and n >= cfg.demo_at and state.get("demo") is None:
                 # between an update and the next rollout, so the rollout is the new actor's
                 t = time.time()
-                env_cfg = dataclasses.replace(cfg.env, reward_scales=dict(cfg.env.reward_scales))
-                schedule_env(env_cfg, sched.env_values(n))
                 card = {**card_base, "total_steps": n, "git_commit": commit}
                 try:
                     out = run_demo_stage(
                         self.model,
                         self.training_env,
                         cfg,
-                        env_cfg,
+                        env_at(n),
                         card,
                         tqdm.write,
                         stop=lambda: stop["now"],
@@ -698,13 +703,11 @@ def train(
         if sc is not None and model.num_timesteps == 0 and state.get("scripted_start") is None:
             from grasp_learning import scripted_start
 
-            env_cfg = dataclasses.replace(cfg.env, reward_scales=dict(cfg.env.reward_scales))
-            schedule_env(env_cfg, sched.env_values(0))
             try:
                 out = scripted_start.run(
                     model,
                     venv.obs_rms,
-                    env_cfg,
+                    env_at(0),
                     sc,
                     cfg.clip_obs,
                     log=print,
