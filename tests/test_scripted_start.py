@@ -16,8 +16,6 @@ from grasp_learning.env import GraspVecEnv
 from grasp_learning.reopen_demo import Stopped
 from grasp_learning.train import TrainConfig, make_model, make_venv, train
 from grasp_msgs_py import obs_layout
-from grasp_policy_node.baseline import BaselineParams
-from grasp_policy_node.scripted import ScriptedPolicy
 
 ROOT = Path(__file__).resolve().parents[1]
 SMOKE = ROOT / "configs" / "smoke.json"
@@ -38,6 +36,7 @@ def test_bad_settings_name_the_field(tmp_path):
         ({"n_env": 2}, "scripted_start: unknown fields \\['n_env'\\]"),
         ({"rounds": 0}, "scripted_start: rounds must be a positive integer"),
         ({"restart": "yes"}, "scripted_start: restart must be true or false"),
+        ({"reopen_first": 1}, "scripted_start: reopen_first must be true or false"),
         ({"learning_rate": -1.0}, "scripted_start: learning_rate must be positive"),
     ]
     for spec, words in cases:
@@ -67,7 +66,7 @@ def test_the_fit_moves_the_actor_onto_the_expert_and_sets_the_statistics():
 
         # held-out expert states and labels (another seed's episodes)
         env = GraspVecEnv(2, cfg.env, seed=9)
-        expert = ScriptedPolicy(2, BaselineParams(restart=True), scale=cfg.env.action)
+        expert = scripted_start.expert_policy(sc, 2, cfg.env.action)
         x, y = scripted_start.collect(env, expert, None, None, cfg.clip_obs, sc, use_expert=True)
 
         def error(mean, var) -> float:

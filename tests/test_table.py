@@ -64,6 +64,29 @@ def test_restarting_baseline_reopens_backs_off_and_approaches_again():
     assert plain.closing[0] and plain.restarts[0] == 0  # the plain baseline never restarts
 
 
+def test_reopen_first_backs_off_from_a_key_state_start_before_the_approach():
+    """A start with curled fingers and nothing grasped: with `reopen_first` the restarting
+    baseline opens them while backing off, waits until they are open, then approaches; without
+    it, it drives at the object at once while they open."""
+    p = BaselineParams(restart=True, reopen_first=True, backoff_steps=2)
+    centroid, seen, far = np.array([[0.1, 0.0, 0.0]]), np.array([True]), np.array([0.08])
+    q_curled, q_open = np.full((1, 8), 1.2), np.zeros((1, 8))
+    ctl = BaselineController(1, p)
+    for _ in range(2):
+        v, f = ctl.act(centroid, seen, far, q_curled)
+        assert v[0, 0] == -p.backoff_speed and (f[0, 1:] == 0.0).all()
+    v, _ = ctl.act(centroid, seen, far, q_curled)  # backed off, fingers still curled: wait
+    assert (v == 0.0).all() and ctl.reopening[0] and ctl.restarts[0] == 1
+    v, _ = ctl.act(centroid, seen, far, q_open)
+    assert v[0, 0] > 0.0 and not ctl.reopening[0]
+    for _ in range(3):  # open and approaching: no second restart
+        ctl.act(centroid, seen, far, q_open)
+    assert ctl.restarts[0] == 1
+    for params in (BaselineParams(restart=True), BaselineParams(reopen_first=True)):
+        v, f = BaselineController(1, params).act(centroid, seen, far, q_curled)
+        assert v[0, 0] > 0.0 and (f[0, 1:] == 0.0).all()  # drives at it while opening
+
+
 @pytest.fixture(scope="module")
 def quick(tmp_path_factory):
     """A quick table: 2 rows x 2 noise x 2 tests on one object, 1 trial per cell, run,

@@ -6,8 +6,9 @@ seed (its selection lift first reached 90 % at 0.5M, 2.5M and 3.5M steps for see
 docs/training.md), and the seeds that start late end with fewer gate lines. The scripted
 baseline (`grasp_policy_node.scripted.ScriptedPolicy`: approach the object's centroid, stop and
 close by torque once the hand is within the searched threshold, with `restart` back off and
-approach again after a failure) is built from the code alone, the kind of expert issue 21
-allows.
+approach again after a failure, with `reopen_first` also at a key-state start, whose fingers
+are curled: opening them while driving at the object swings their backs into it) is built from
+the code alone, the kind of expert issue 21 allows.
 
 DAgger (Ross et al., 2011): round 0 executes the expert, later rounds the learner (its mean,
 clipped, as deployed); every interaction step is labelled by the expert, which follows the
@@ -48,12 +49,15 @@ class ScriptedStartConfig:
     """Adam learning rate of the fit"""
     restart: bool = True
     """the expert is the baseline with restart (back off and approach again after a failure)"""
+    reopen_first: bool = True
+    """with restart: at a start with curled fingers the expert reopens and backs off first"""
     seed: int = 1
     """seed of the collection environments and of the minibatch order"""
 
     def validate(self) -> None:
-        if not isinstance(self.restart, bool):
-            raise ValueError(f"restart must be true or false, not {self.restart!r}")
+        for name in ("restart", "reopen_first"):
+            if not isinstance(getattr(self, name), bool):
+                raise ValueError(f"{name} must be true or false, not {getattr(self, name)!r}")
         for name in ("n_envs", "steps_per_round", "rounds", "epochs", "batch_size"):
             v = getattr(self, name)
             if not isinstance(v, int) or isinstance(v, bool) or v < 1:
@@ -67,6 +71,15 @@ def actor_mean(model) -> torch.nn.Sequential:
     changes the model): the actor's hidden layers, then its action layer."""
     pol = model.policy
     return torch.nn.Sequential(*pol.mlp_extractor.policy_net, pol.action_net)
+
+
+def expert_policy(sc: ScriptedStartConfig, n_envs: int, scale):
+    """The stage's expert: the scripted baseline as a policy of S, as `sc` sets it up."""
+    from grasp_policy_node.baseline import BaselineParams
+    from grasp_policy_node.scripted import ScriptedPolicy
+
+    params = BaselineParams(restart=sc.restart, reopen_first=sc.reopen_first)
+    return ScriptedPolicy(n_envs, params, scale=scale)
 
 
 def normalise(x: np.ndarray, mean: np.ndarray, var: np.ndarray, clip_obs: float) -> np.ndarray:
@@ -108,15 +121,13 @@ def run(model, obs_rms, env_cfg, sc: ScriptedStartConfig, clip_obs: float, log=p
     `reopen_demo.Stopped` with the model unchanged."""
     from grasp_learning.env import GraspVecEnv
     from grasp_msgs_py import obs_layout
-    from grasp_policy_node.baseline import BaselineParams
-    from grasp_policy_node.scripted import ScriptedPolicy
 
     sc.validate()
     t0 = time.time()
     cfg = copy.deepcopy(env_cfg)
     cfg.privileged_state = False  # the actor's state S alone
     env = GraspVecEnv(sc.n_envs, cfg, seed=sc.seed)
-    expert = ScriptedPolicy(sc.n_envs, BaselineParams(restart=sc.restart), scale=cfg.action)
+    expert = expert_policy(sc, sc.n_envs, cfg.action)
     actor = actor_mean(model)
     learner = copy.deepcopy(actor)  # fitted apart, copied in at the end (a stop leaves the model)
     rng = np.random.default_rng(sc.seed)
@@ -157,5 +168,6 @@ def run(model, obs_rms, env_cfg, sc: ScriptedStartConfig, clip_obs: float, log=p
         "wall_s": time.time() - t0,
         "method": "DAgger onto the scripted baseline"
         + (" with restart" if sc.restart else "")
+        + (", reopening first at curled-finger starts" if sc.restart and sc.reopen_first else "")
         + " (grasp_learning.scripted_start)",
     }

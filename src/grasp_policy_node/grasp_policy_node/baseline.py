@@ -12,7 +12,9 @@ pipeline that repeats itself: once it is closing and the object has left the han
 hand-object distance above `restart_distance`, or the object unseen, for `fail_steps` control
 steps), it reopens the fingers, backs the wrist off along the palm normal for `backoff_steps`
 control steps, waits until every proximal joint is below `open_angle`, and then runs its whole
-approach again (the paper's "repeating a cascaded planning-and-control pipeline").
+approach again (the paper's "repeating a cascaded planning-and-control pipeline"). With
+`reopen_first` it does the same when it finds its fingers curled without grasping (a key-state
+start), so that it never swings the backs of opening fingers into the object while driving at it.
 """
 
 from __future__ import annotations
@@ -37,6 +39,8 @@ class BaselineParams:
     backoff_steps: int = 8  # control steps of backing off (0.32 s at 25 Hz)
     backoff_speed: float = 0.2  # m/s along -palm x
     open_angle: float = 0.2  # rad: the approach restarts once every proximal joint is below
+    reopen_first: bool = False  # with restart: curled fingers while not grasping (a key-state
+    # start) are a failure too: reopen and back off before the first approach
 
 
 class BaselineController:
@@ -93,10 +97,12 @@ class BaselineController:
         gone = self.closing & (~seen | (hand_dist > p.restart_distance))
         self.away = np.where(gone, self.away + 1, 0)
         fail = self.away >= p.fail_steps
+        prox = finger_q[:, [hand.FINGER_JOINTS.index(f"{f}_prox") for f in hand.FINGERS]]
+        if p.reopen_first:
+            fail |= ~self.closing & ~self.reopening & (prox >= p.open_angle).any(1)
         self.closing[fail] = False
         self.away[fail] = 0
         self.reopening[fail] = True
         self.backoff[fail] = p.backoff_steps
         self.restarts[fail] += 1
-        prox = finger_q[:, [hand.FINGER_JOINTS.index(f"{f}_prox") for f in hand.FINGERS]]
         self.reopening &= ~((self.backoff == 0) & (prox < p.open_angle).all(1))
