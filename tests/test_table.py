@@ -65,9 +65,10 @@ def test_restarting_baseline_reopens_backs_off_and_approaches_again():
 
 
 def test_reopen_first_backs_off_from_a_key_state_start_before_the_approach():
-    """A start with curled fingers and nothing grasped: with `reopen_first` the restarting
-    baseline opens them while backing off, waits until they are open, then approaches; without
-    it, it drives at the object at once while they open."""
+    """An episode that starts with curled fingers: with `reopen_first` the restarting baseline
+    opens them while backing off, waits until they are open, then approaches; without it, it
+    drives at the object at once while they open. Curled fingers later in an episode, with
+    nothing grasped, are opened on the way."""
     p = BaselineParams(restart=True, reopen_first=True, backoff_steps=2)
     centroid, seen, far = np.array([[0.1, 0.0, 0.0]]), np.array([True]), np.array([0.08])
     q_curled, q_open = np.full((1, 8), 1.2), np.zeros((1, 8))
@@ -82,6 +83,11 @@ def test_reopen_first_backs_off_from_a_key_state_start_before_the_approach():
     for _ in range(3):  # open and approaching: no second restart
         ctl.act(centroid, seen, far, q_open)
     assert ctl.restarts[0] == 1
+    v, f = ctl.act(centroid, seen, far, q_curled)  # curled mid-approach: open on the way
+    assert v[0, 0] > 0.0 and (f[0, 1:] == 0.0).all() and ctl.restarts[0] == 1
+    ctl.reset(np.array([0]))  # a new episode that starts curled: a restart again
+    v, _ = ctl.act(centroid, seen, far, q_curled)
+    assert v[0, 0] == -p.backoff_speed and ctl.restarts[0] == 1
     for params in (BaselineParams(restart=True), BaselineParams(reopen_first=True)):
         v, f = BaselineController(1, params).act(centroid, seen, far, q_curled)
         assert v[0, 0] > 0.0 and (f[0, 1:] == 0.0).all()  # drives at it while opening

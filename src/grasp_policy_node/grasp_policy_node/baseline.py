@@ -13,8 +13,10 @@ hand-object distance above `restart_distance`, or the object unseen, for `fail_s
 steps), it reopens the fingers, backs the wrist off along the palm normal for `backoff_steps`
 control steps, waits until every proximal joint is below `open_angle`, and then runs its whole
 approach again (the paper's "repeating a cascaded planning-and-control pipeline"). With
-`reopen_first` it does the same when it finds its fingers curled without grasping (a key-state
-start), so that it never swings the backs of opening fingers into the object while driving at it.
+`reopen_first` it does the same when an episode starts with its fingers curled (a key-state
+start), so that it does not swing the backs of opening fingers into the object while driving at
+it. Only the first step counts: the scripted start's DAgger labels states a learner reached, and
+a learner's early curl mid-approach is answered by opening on the way, as without it.
 """
 
 from __future__ import annotations
@@ -39,8 +41,8 @@ class BaselineParams:
     backoff_steps: int = 8  # control steps of backing off (0.32 s at 25 Hz)
     backoff_speed: float = 0.2  # m/s along -palm x
     open_angle: float = 0.2  # rad: the approach restarts once every proximal joint is below
-    reopen_first: bool = False  # with restart: curled fingers while not grasping (a key-state
-    # start) are a failure too: reopen and back off before the first approach
+    reopen_first: bool = False  # with restart: curled fingers at an episode's first step (a
+    # key-state start) are a failure too: reopen and back off before the first approach
 
 
 class BaselineController:
@@ -53,6 +55,7 @@ class BaselineController:
         self.backoff = np.zeros(n_envs, np.int64)  # backing-off steps left
         self.reopening = np.zeros(n_envs, bool)  # restarting: until the fingers are open
         self.restarts = np.zeros(n_envs, np.int64)
+        self.fresh = np.ones(n_envs, bool)  # no step since the episode started
 
     def reset(self, env_ids: np.ndarray) -> None:
         ids = np.asarray(env_ids)
@@ -61,6 +64,7 @@ class BaselineController:
         self.backoff[ids] = 0
         self.reopening[ids] = False
         self.restarts[ids] = 0
+        self.fresh[ids] = True
 
     def act(
         self, centroid: np.ndarray, seen: np.ndarray, hand_dist: np.ndarray, finger_q: np.ndarray
@@ -72,6 +76,7 @@ class BaselineController:
         i = hand.FINGER_JOINTS.index
         if p.restart:
             self._restart_logic(seen, hand_dist, finger_q)
+        self.fresh[:] = False
         self.closing |= seen & (hand_dist < p.threshold) & ~self.reopening
         err = centroid[:, :2].copy()
         v = np.clip(p.gain * err, -p.vmax, p.vmax)
@@ -99,7 +104,7 @@ class BaselineController:
         fail = self.away >= p.fail_steps
         prox = finger_q[:, [hand.FINGER_JOINTS.index(f"{f}_prox") for f in hand.FINGERS]]
         if p.reopen_first:
-            fail |= ~self.closing & ~self.reopening & (prox >= p.open_angle).any(1)
+            fail |= self.fresh & (prox >= p.open_angle).any(1)
         self.closing[fail] = False
         self.away[fail] = 0
         self.reopening[fail] = True
