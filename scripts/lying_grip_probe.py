@@ -20,13 +20,13 @@ import argparse
 import itertools
 
 import numpy as np
+from round_grip_probe import add_grip_args, check_f3, close_and_test  # scripts/, beside this
 
 from grasp_learning.evaluate import resolve_objects
 from grasp_msgs_py import hand
 from grasp_sim_node import lift, placement
 from grasp_sim_node.sim import GraspSim, quat_to_mat
 
-CLOSE_STEPS = 40  # control steps (1.6 s) of closing before the test
 UPRIGHT = {"upright": None}
 TIPS = {"on body y": 0.0, "on body x": np.pi / 2}  # the quarter turn's axis: which side is down
 
@@ -64,10 +64,7 @@ def probe(spec, args, upright: bool) -> list[tuple[tuple, lift.LiftResult]]:
     )
     closed = hand.PROX_RANGE[1]
     targets = np.array([[s, closed, closed, f3] for *_, s, f3 in combos])
-    for _ in range(CLOSE_STEPS):
-        sim.set_command(np.zeros((n, 3)), targets)
-        sim.step()
-    results = lift.lift_test(sim, shake=args.shake)
+    results = close_and_test(sim, targets, args.shake)
     return list(zip(combos, results, strict=True))
 
 
@@ -80,15 +77,11 @@ def main(argv: list[str] | None = None) -> int:
                     help="object offsets along the palm's y (m)")  # fmt: skip
     ap.add_argument("--spreads", type=float, nargs="+", default=[0.0, 1.571],
                     help="spread targets (rad)")  # fmt: skip
-    ap.add_argument("--f3", type=float, nargs="+", default=[1.4, 2.44],
-                    help="finger-3 proximal targets (rad)")  # fmt: skip
-    ap.add_argument("--gap", type=float, default=0.004, help="object surface to palm (m)")
-    ap.add_argument("--shake", action="store_true", help="the shake test instead of the lift")
+    add_grip_args(ap, [1.4, 2.44])
     ap.add_argument("--upright", action="store_true", help="the control: objects upright")
     args = ap.parse_args(argv)
-    lo, hi = hand.PROX_RANGE
-    if any(not lo <= p <= hi for p in args.f3):
-        ap.error(f"--f3 targets must lie in the proximal range [{lo:g}, {hi:.3f}] rad")
+    check_f3(ap, args.f3)
+    hi = hand.PROX_RANGE[1]
     test = "shake" if args.shake else "lift"
     print(f"palm at {hand.palm_pose_world(np.zeros(4))[1][2] * 100:.1f} cm; fingers 1 and 2 "
           f"closed to {hi:.2f} rad; {test} test")  # fmt: skip

@@ -23,6 +23,29 @@ from grasp_sim_node.sim import GraspSim
 CLOSE_STEPS = 40  # control steps (1.6 s) of closing before the test
 
 
+def close_and_test(sim: GraspSim, targets: np.ndarray, shake: bool) -> list[lift.LiftResult]:
+    """Hold the wrist still with finger targets (n, 4) for CLOSE_STEPS, then the lift (or shake)
+    test in every environment."""
+    for _ in range(CLOSE_STEPS):
+        sim.set_command(np.zeros((sim.n_envs, 3)), targets)
+        sim.step()
+    return lift.lift_test(sim, shake=shake)
+
+
+def add_grip_args(ap: argparse.ArgumentParser, f3: list[float]) -> None:
+    """--f3 (default `f3`), --gap and --shake, as both grip probes take them."""
+    ap.add_argument("--f3", type=float, nargs="+", default=f3,
+                    help="finger-3 proximal targets (rad)")  # fmt: skip
+    ap.add_argument("--gap", type=float, default=0.004, help="object surface to palm (m)")
+    ap.add_argument("--shake", action="store_true", help="the shake test instead of the lift")
+
+
+def check_f3(ap: argparse.ArgumentParser, f3: list[float]) -> None:
+    lo, hi = hand.PROX_RANGE
+    if any(not lo <= p <= hi for p in f3):
+        ap.error(f"--f3 targets must lie in the proximal range [{lo:g}, {hi:.3f}] rad")
+
+
 def probe(
     spec, f3_targets: list[float], offsets: list[float], gap: float, shake: bool = False
 ) -> list[tuple[float, float, lift.LiftResult]]:
@@ -36,26 +59,19 @@ def probe(
     sim.reset(np.arange(n), np.zeros(n, int), xy)
     closed = hand.PROX_RANGE[1]
     targets = np.array([[0.0, closed, closed, p3] for p3, _ in combos])
-    for _ in range(CLOSE_STEPS):
-        sim.set_command(np.zeros((n, 3)), targets)
-        sim.step()
-    results = lift.lift_test(sim, shake=shake)
+    results = close_and_test(sim, targets, shake)
     return [(p3, y, res) for (p3, y), res in zip(combos, results, strict=True)]
 
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("objects", nargs="+", help="as grasp_eval's: train, test, all, names, meshes")
-    ap.add_argument("--f3", type=float, nargs="+", default=[0.0, 0.8, 1.4, 2.0, 2.44],
-                    help="finger-3 proximal targets (rad)")  # fmt: skip
+    add_grip_args(ap, [0.0, 0.8, 1.4, 2.0, 2.44])
     ap.add_argument("--offsets", type=float, nargs="+", default=[-0.02, -0.01, 0.0, 0.01, 0.02],
                     help="object offsets along the palm's y (m)")  # fmt: skip
-    ap.add_argument("--gap", type=float, default=0.004, help="object surface to palm (m)")
-    ap.add_argument("--shake", action="store_true", help="the shake test instead of the lift")
     args = ap.parse_args(argv)
-    lo, hi = hand.PROX_RANGE
-    if any(not lo <= p <= hi for p in args.f3):
-        ap.error(f"--f3 targets must lie in the proximal range [{lo:g}, {hi:.3f}] rad")
+    check_f3(ap, args.f3)
+    hi = hand.PROX_RANGE[1]
     test = "shake" if args.shake else "lift"
     print(f"fingers 1 and 2 closed to {hi:.2f} rad; {len(args.offsets)} offsets along the palm's "
           f"y; {test} test (rise, hold to {lift.DURATION:g} s)")  # fmt: skip

@@ -3,10 +3,13 @@
 from __future__ import annotations
 
 import importlib.util
+import sys
 from pathlib import Path
 from types import ModuleType
 
 SCRIPTS = Path(__file__).resolve().parents[1] / "scripts"
+if str(SCRIPTS) not in sys.path:  # a script imports its neighbours, as when run from scripts/
+    sys.path.append(str(SCRIPTS))
 
 
 def load_script(name: str) -> ModuleType:
