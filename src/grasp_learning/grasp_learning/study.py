@@ -20,12 +20,15 @@ interrupted resumes the unfinished runs only (a run trained to the budget is onl
 
 Which recipe parts stay on in every row (beside the switched one): the shaping terms (approach,
 carried, outer_contact) and r5's weight 1, the training lift phase, the size augmentation, the
-finger-3 cap, the trainer (128 envs, PPO settings, the learning-rate schedule, the periodic
+finger-3 cap, the scripted start (the actor cloned from the scripted baseline before PPO: with
+it a reward term's row measures what PPO's fine-tuning needs it for, not whether PPO finds the
+grasp without it), the trainer (128 envs, PPO settings, the learning-rate schedule, the periodic
 selection of best/) and the simulator (rate-limited fingers). The row `paper_only` switches off
 everything of the recipe that the paper does not have: the paper's reward and weights (r5 0.3,
-every extra term 0), no lift phase, the four training objects only, finger 3's full range; the
-trainer and the simulator stay (the paper states neither its PPO settings nor its hand's speed),
-and so do the key initial states at the recipe's probabilities (the paper gives none).
+every extra term 0), no lift phase, the four training objects only, finger 3's full range, no
+demonstration and no scripted start (from random weights); the trainer and the simulator stay
+(the paper states neither its PPO settings nor its hand's speed), and so do the key initial
+states at the recipe's probabilities (the paper gives none).
 """
 
 from __future__ import annotations
@@ -166,7 +169,7 @@ ROWS: tuple[Row, ...] = (
         "Paper reward and setup only",
         "the paper's reward weights (r5 0.3, every extra term 0), no lift phase, the four "
         "training objects only, finger 3's full range, no training pushes, no demonstration "
-        "stage",
+        "stage, no scripted start",
         _paper_only,
         "complete",
     ),
