@@ -67,7 +67,7 @@ def test_the_fit_moves_the_actor_onto_the_expert_and_sets_the_statistics():
         # held-out expert states and labels (another seed's episodes)
         env = GraspVecEnv(2, cfg.env, seed=9)
         expert = scripted_start.expert_policy(sc, 2, cfg.env.action)
-        x, y = scripted_start.collect(env, expert, None, None, cfg.clip_obs, sc, use_expert=True)
+        x, y, _ = scripted_start.collect(env, expert, None, None, cfg.clip_obs, sc, use_expert=True)
 
         def error(mean, var) -> float:
             z = scripted_start.normalise(x, mean, var, cfg.clip_obs)

@@ -29,7 +29,14 @@ from grasp_learning.config import (
 )
 
 # trainer values a schedule may drive (TrainConfig fields)
-TRAINER_KEYS = ("learning_rate", "ent_coef", "clip_range", "batch_size", "n_epochs")
+TRAINER_KEYS = (
+    "learning_rate",
+    "ent_coef",
+    "clip_range",
+    "batch_size",
+    "n_epochs",
+    "reopen_anchor",
+)
 # trainer values that count things: whole numbers, changed in steps (interp "step")
 INTEGER_KEYS = ("batch_size", "n_epochs")
 # environment values read at every step or reset (EnvConfig fields)
@@ -102,7 +109,7 @@ def _curve(key: str, spec) -> Curve:
             raise ValueError(f"schedule {key!r}: values must be positive integers, got {values}")
         if len(values) > 1 and interp != "step":
             raise ValueError(f"schedule {key!r}: a count changes in steps: interp must be 'step'")
-    if key in ("ent_coef", "env.noise_sigma") and any(v < lo for v in values):
+    if key in ("ent_coef", "reopen_anchor", "env.noise_sigma") and any(v < lo for v in values):
         raise ValueError(f"schedule {key!r}: values must be >= 0, got {values}")
     return Curve(tuple(steps), tuple(values), interp)
 

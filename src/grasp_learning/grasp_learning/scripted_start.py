@@ -90,10 +90,11 @@ def normalise(x: np.ndarray, mean: np.ndarray, var: np.ndarray, clip_obs: float)
 def collect(
     env, expert, learner, stats, clip_obs: float, sc: ScriptedStartConfig, use_expert, stop=None
 ):
-    """One round: (observations, expert labels) of every interaction step of `env`'s rollouts,
-    executing the expert (`use_expert`) or the learner under the statistics `stats` (mean,
-    var); `stop()` is checked at every step."""
-    xs, ys = [], []
+    """One round: (observations, expert labels, reopening?) of every interaction step of
+    `env`'s rollouts, executing the expert (`use_expert`) or the learner under the statistics
+    `stats` (mean, var); reopening: the hand reopens after a failure (`env.reopening`, the
+    reopen anchor's states); `stop()` is checked at every step."""
+    xs, ys, rs = [], [], []
     obs = env.reset()
     for _ in range(sc.steps_per_round):
         _check(stop)
@@ -104,6 +105,7 @@ def collect(
         label = np.asarray(expert(obs), dtype=np.float64)
         xs.append(obs[acting])
         ys.append(label[acting])
+        rs.append(env.reopening[acting])
         if use_expert:
             act = label
         else:
@@ -111,15 +113,18 @@ def collect(
                 z = torch.as_tensor(normalise(obs, *stats, clip_obs), dtype=torch.float32)
                 act = learner(z).numpy().astype(np.float64)
         obs, *_ = env.step(np.clip(act, -1.0, 1.0))
-    return np.concatenate(xs), np.concatenate(ys)
+    return np.concatenate(xs), np.concatenate(ys), np.concatenate(rs)
 
 
 def run(model, obs_rms, env_cfg, sc: ScriptedStartConfig, clip_obs: float, log=print, stop=None):
     """The scripted start on an SB3 model, in place: its actor fitted and the first
     `obs_layout.SIZE` entries of `obs_rms` (a RunningMeanStd: mean, var, count) set from the
-    collected states. Returns the stage's summary; a `stop()` at a check raises
-    `reopen_demo.Stopped` with the model unchanged."""
+    collected states. Returns the stage's summary, with the collected reopening states and
+    their labels under "anchor" (a `reopen_anchor.ReopenAnchor`, None if there is none: not for
+    the run's JSON state); a `stop()` at a check raises `reopen_demo.Stopped` with the model
+    unchanged."""
     from grasp_learning.env import GraspVecEnv
+    from grasp_learning.reopen_anchor import ReopenAnchor
     from grasp_msgs_py import obs_layout
 
     sc.validate()
@@ -131,12 +136,13 @@ def run(model, obs_rms, env_cfg, sc: ScriptedStartConfig, clip_obs: float, log=p
     actor = actor_mean(model)
     learner = copy.deepcopy(actor)  # fitted apart, copied in at the end (a stop leaves the model)
     rng = np.random.default_rng(sc.seed)
-    xs, ys, history = [], [], []
+    xs, ys, rs, history = [], [], [], []
     stats = (np.zeros(obs_layout.SIZE), np.ones(obs_layout.SIZE))
     for r in range(sc.rounds):
-        x, y = collect(env, expert, learner, stats, clip_obs, sc, r == 0, stop=stop)
+        x, y, reo = collect(env, expert, learner, stats, clip_obs, sc, r == 0, stop=stop)
         xs.append(x)
         ys.append(y)
+        rs.append(reo)
         xa, ya = np.concatenate(xs), np.concatenate(ys)
         stats = (xa.mean(0), xa.var(0))
         za = normalise(xa, *stats, clip_obs)
@@ -162,7 +168,9 @@ def run(model, obs_rms, env_cfg, sc: ScriptedStartConfig, clip_obs: float, log=p
     n = obs_layout.SIZE
     obs_rms.mean[:n], obs_rms.var[:n] = stats
     obs_rms.count = float(len(xa))
+    reo = np.concatenate(rs)
     return {
+        "anchor": ReopenAnchor(xa[reo], ya[reo]) if reo.any() else None,
         "config": asdict(sc),
         "rounds": history,
         "wall_s": time.time() - t0,

@@ -105,6 +105,13 @@ class TrainConfig:
     """settings of the scripted start by `scripted_start.ScriptedStartConfig` field (seed: the
     run's unless set), run once before the first rollout: the actor cloned from the scripted
     baseline by DAgger; None: PPO from random weights"""
+    reopen_anchor: float = 0.0
+    """weight of the reopen anchor (`grasp_learning.reopen_anchor`; schedulable): least squares
+    of the actor's mean on the scripted start's expert labels at the states where the hand
+    reopens after a failure, as gradient steps after each PPO update (0: off; needs
+    scripted_start)"""
+    anchor_batch_size: int = 256
+    """minibatch of the reopen anchor's gradient steps"""
     demo_at: int = 0
     """env step at which the back-off demonstration stage runs, once (0: never): DAgger
     (`grasp_learning.reopen_demo`) whose expert backs the wrist off at close-fingers starts, a
@@ -115,14 +122,22 @@ class TrainConfig:
     """threads of the PPO update"""
     schedule: dict = field(default_factory=dict)
     """values as functions of the env step (`grasp_learning.schedule`): learning_rate,
-    ent_coef, clip_range, batch_size, n_epochs, env.p_*, env.noise_sigma,
+    ent_coef, clip_range, batch_size, n_epochs, reopen_anchor, env.p_*, env.noise_sigma,
     env.reward_scales.<term>"""
     env: EnvConfig = field(default_factory=default_config)
     """the environment (reward scales, key initial states, ...)"""
 
     def validate(self) -> None:
         """Refuse values that would fail later (a division by zero, an empty batch)."""
-        positive = ("total_timesteps", "n_envs", "n_workers", "n_steps", "batch_size", "n_epochs")
+        positive = (
+            "total_timesteps",
+            "n_envs",
+            "n_workers",
+            "n_steps",
+            "batch_size",
+            "n_epochs",
+            "anchor_batch_size",
+        )
         for name in positive:
             v = getattr(self, name)
             if not isinstance(v, int) or isinstance(v, bool) or v < 1:
@@ -143,7 +158,7 @@ class TrainConfig:
         for name in ("gamma", "gae_lambda"):
             if not 0.0 < getattr(self, name) <= 1.0:
                 raise ValueError(f"{name} must lie in (0, 1], not {getattr(self, name)!r}")
-        for name in ("ent_coef", "vf_coef", "max_grad_norm", "checkpoint_minutes"):
+        for name in ("ent_coef", "vf_coef", "max_grad_norm", "checkpoint_minutes", "reopen_anchor"):
             if not getattr(self, name) >= 0:
                 raise ValueError(f"{name} must be >= 0, not {getattr(self, name)!r}")
         for name in ("eval_every", "eval_trials"):
@@ -158,8 +173,17 @@ class TrainConfig:
         if not isinstance(self.demo_at, int) or isinstance(self.demo_at, bool) or self.demo_at < 0:
             raise ValueError(f"demo_at must be an env step >= 0, not {self.demo_at!r}")
         demo_config(self)
+        if self.anchored() and scripted_start_config(self) is None:
+            raise ValueError(
+                "reopen_anchor needs the scripted start (its data): set scripted_start"
+            )
         scripted_start_config(self)
         self.env.validate()
+
+    def anchored(self) -> bool:
+        """The reopen anchor is on at some step (its weight or a scheduled level above 0)."""
+        levels = Schedule(self.schedule).levels("reopen_anchor")
+        return self.reopen_anchor > 0 or any(v > 0 for v in levels)
 
     @classmethod
     def from_file(cls, path: str | Path | None) -> TrainConfig:
@@ -245,8 +269,11 @@ def make_venv(cfg: TrainConfig):
 
 
 # ----------------------------------------------------------------------------- checkpoints
-def save_checkpoint(path: Path, model, venv, state: dict) -> None:
-    """Tensors and plain numbers only, so that loading needs no pickle (weights_only=True)."""
+def save_checkpoint(
+    path: Path, model, venv, state: dict, tensors: dict[str, torch.Tensor] | None = None
+) -> None:
+    """Tensors and plain numbers only, so that loading needs no pickle (weights_only=True);
+    `tensors`: a stage's data that a resumed run needs (the reopen anchor's)."""
     ckpt = {
         "policy": model.policy.state_dict(),
         "optimizer": model.policy.optimizer.state_dict(),
@@ -260,13 +287,16 @@ def save_checkpoint(path: Path, model, venv, state: dict) -> None:
         },
         "num_timesteps": int(model.num_timesteps),
         "state": json.dumps(state),
+        **({"tensors": tensors} if tensors else {}),
     }
     tmp = path.with_suffix(".tmp")
     torch.save(ckpt, tmp)
     os.replace(tmp, path)
 
 
-def load_checkpoint(path: Path, model, venv) -> dict:
+def load_checkpoint(path: Path, model, venv, tensors: dict | None = None) -> dict:
+    """The run's state; the model and the normalisation statistics loaded in place, and the
+    checkpoint's stage data into `tensors` (if given)."""
     try:
         ckpt = torch.load(path, map_location="cpu", weights_only=True)
     except (OSError, RuntimeError, EOFError) as e:
@@ -279,6 +309,8 @@ def load_checkpoint(path: Path, model, venv) -> dict:
             val = v.numpy()
             setattr(rms, k, float(val) if k == "count" else val)
     model.num_timesteps = int(ckpt["num_timesteps"])
+    if tensors is not None:
+        tensors.update(ckpt.get("tensors", {}))
     return json.loads(ckpt["state"])
 
 
@@ -490,10 +522,11 @@ def train(
         "evals": [],
     }
     ckpt_path = run_dir / "checkpoint.pt"
+    tensors: dict = {}  # stage data that travels in the checkpoint (the reopen anchor's)
     if resume:
         if not ckpt_path.exists():
             raise SystemExit(f"--resume: no checkpoint at {ckpt_path}")
-        state = load_checkpoint(ckpt_path, model, venv)
+        state = load_checkpoint(ckpt_path, model, venv, tensors)
         print(f"resumed at {model.num_timesteps} steps ({state['wall_s'] / 60:.1f} min)")
         if old_env is not None and old_env != cfg.env.to_dict():
             # another task: its best lift is not comparable, selection starts afresh
@@ -533,6 +566,7 @@ def train(
         ["steps", "wall_s", "fps", "ep_return", "ep_length", "ep_self_collision"]
         + [f"r/{t}" for t in TERMS]
         + ["policy_loss", "value_loss", "approx_kl", "std"]
+        + (["anchor_loss"] if cfg.anchored() else [])  # the reopen anchor's mean loss
         + sched_columns
     )
     new_csv = not (resume and csv_path.exists())
@@ -614,6 +648,20 @@ def train(
             n = self.model.num_timesteps
             self.used = {k: v for k, v in sched.values(n).items() if not k.startswith("env.")}
             self.used.update({f"env.{k}": v for k, v in apply_schedule().items()})
+            self.anchor_loss = float("nan")
+            weight = sched.value("reopen_anchor", n, cfg.reopen_anchor)
+            if weight > 0:  # after the last update, before the rollout: the anchored actor acts
+                rollout = cfg.n_envs * cfg.n_steps
+                self.anchor_loss = anchor.step(
+                    self.model,
+                    self.training_env.obs_rms,
+                    cfg.clip_obs,
+                    weight,
+                    n_steps=self.model.n_epochs * (rollout // self.model.batch_size),
+                    batch_size=cfg.anchor_batch_size,
+                    max_grad_norm=cfg.max_grad_norm,
+                    rng=np.random.default_rng([cfg.seed, n]),  # a function of the step: resumable
+                )
             if cfg.demo_at and n >= cfg.demo_at and state.get("demo") is None:
                 # between an update and the next rollout, so the rollout is the new actor's
                 t = time.time()
@@ -633,7 +681,7 @@ def train(
                     return
                 state["demo"] = {**out, "steps": int(n), "wall_s": time.time() - t}
                 tqdm.write(f"demonstration stage at {n} steps: {time.time() - t:.0f} s")
-                save_checkpoint(ckpt_path, self.model, self.training_env, state)
+                save_checkpoint(ckpt_path, self.model, self.training_env, state, tensors)
 
         def _on_step(self) -> bool:
             for info in self.locals["infos"]:
@@ -665,6 +713,7 @@ def train(
                 "value_loss": logs.get("train/value_loss", float("nan")),
                 "approx_kl": logs.get("train/approx_kl", float("nan")),
                 "std": float(torch.exp(self.model.policy.log_std.detach()).mean()),
+                **({"anchor_loss": self.anchor_loss} if anchor is not None else {}),
                 # the scheduled values this rollout ran with, read back from the envs
                 **{f"sched/{k}": self.used.get(k, float("nan")) for k in sched.values(0)},
             }
@@ -686,7 +735,7 @@ def train(
             if n - state["last_eval"] >= cfg.eval_every:
                 run_evaluation(n)
             if time.time() - self.t_ckpt > 60 * cfg.checkpoint_minutes:
-                save_checkpoint(ckpt_path, self.model, self.training_env, state)
+                save_checkpoint(ckpt_path, self.model, self.training_env, state, tensors)
                 self.t_ckpt = time.time()
 
         def _on_training_end(self) -> None:
@@ -716,9 +765,23 @@ def train(
             except Stopped:
                 print("scripted start: stopped, not applied (it reruns on --resume)")
             else:
+                data = out.pop("anchor")
+                if data is not None and cfg.anchored():
+                    tensors["anchor"] = data.to_tensors()
                 state["scripted_start"] = out
                 state["wall_s"] += out["wall_s"]  # the run's wall time includes the stage
                 print(f"scripted start: {out['wall_s']:.0f} s")
+        anchor = None  # the reopen anchor's data: this run's scripted start's (or checkpoint's)
+        if cfg.anchored() and not stop["now"]:
+            from grasp_learning.reopen_anchor import ReopenAnchor
+
+            if "anchor" not in tensors:
+                raise SystemExit(
+                    f"reopen_anchor: {run_dir} has no scripted-start data to anchor on (its "
+                    "scripted start ran with the anchor off, or met no reopening state)"
+                )
+            anchor = ReopenAnchor.from_tensors(tensors["anchor"])
+            print(f"reopen anchor: {len(anchor)} reopening states")
         apply_schedule()  # before SB3's first reset draws the first episodes
         remaining = cfg.total_timesteps - model.num_timesteps
         if remaining > 0 and not stop["now"]:
@@ -732,7 +795,7 @@ def train(
     finally:
         signal.signal(signal.SIGINT, old[0])
         signal.signal(signal.SIGTERM, old[1])
-        save_checkpoint(ckpt_path, model, venv, state)
+        save_checkpoint(ckpt_path, model, venv, state, tensors)
         csv_file.close()
         writer.close()
         venv.close()
