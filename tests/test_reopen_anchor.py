@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 import torch
 
-from grasp_learning.reopen_anchor import ReopenAnchor
+from grasp_learning.reopen_anchor import AnchoredOptimizer, ReopenAnchor
 from grasp_learning.train import TrainConfig, make_model, make_venv, train
 from grasp_msgs_py import obs_layout
 from grasp_msgs_py.actions import ACTION_SIZE
@@ -47,7 +47,10 @@ def test_bad_settings_name_themselves(tmp_path):
         ReopenAnchor(np.zeros((3, 4)), np.zeros((3, ACTION_SIZE)))
 
 
-def test_steps_pull_the_actor_onto_the_labels_and_leave_the_critic():
+def test_anchored_steps_pull_the_actor_onto_the_labels_and_leave_the_critic():
+    """With PPO's gradient zero, the wrapped optimiser's steps are the anchor's alone: they fit
+    the labels, leave critic and log std, and do nothing at weight 0; the wrapper forwards what
+    SB3 and the checkpoints use."""
     cfg = TrainConfig.from_file(SMOKE)
     cfg.n_workers = 1
     venv = make_venv(cfg)
@@ -58,17 +61,30 @@ def test_steps_pull_the_actor_onto_the_labels_and_leave_the_critic():
         labels = np.tanh(obs[:, :ACTION_SIZE])  # a function of the state the actor can fit
         anchor = ReopenAnchor.from_tensors(ReopenAnchor(obs, labels).to_tensors())
         np.testing.assert_allclose(anchor.obs, obs.astype(np.float32))
+        inner = model.policy.optimizer
+        opt = AnchoredOptimizer(inner, anchor, model, venv.obs_rms, cfg.clip_obs, 64, 0.5)
+        assert opt.param_groups is inner.param_groups and opt.state_dict() == inner.state_dict()
         critic = [p.detach().clone() for p in model.policy.value_net.parameters()]
         log_std = model.policy.log_std.detach().clone()
-        rms = venv.obs_rms
-        with torch.no_grad():
-            before = float(anchor.loss(model, rms, cfg.clip_obs))
-        kw = {"n_steps": 60, "batch_size": 64, "max_grad_norm": 0.5}
-        mean = anchor.step(model, rms, cfg.clip_obs, 1.0, rng=np.random.default_rng(1), **kw)
-        with torch.no_grad():
-            after = float(anchor.loss(model, rms, cfg.clip_obs))
-        assert after < 0.5 * before, (before, after)
-        assert math.isfinite(mean) and after < mean < before * 1.5
+
+        def loss() -> float:
+            with torch.no_grad():
+                return float(anchor.loss(model, venv.obs_rms, cfg.clip_obs))
+
+        def steps(k: int) -> None:
+            for _ in range(k):
+                opt.zero_grad()
+                opt.step()
+
+        before = loss()
+        opt.set_update(0.0, np.random.default_rng(1))
+        steps(5)
+        assert loss() == before and np.isnan(opt.mean_loss())
+        opt.set_update(1.0, np.random.default_rng(1))
+        steps(60)
+        assert loss() < 0.5 * before, (before, loss())
+        mean = opt.mean_loss()
+        assert math.isfinite(mean) and loss() < mean < 1.5 * before and np.isnan(opt.mean_loss())
         for a, b in zip(critic, model.policy.value_net.parameters(), strict=True):
             assert (a == b).all()
         assert (log_std == model.policy.log_std).all()
@@ -78,19 +94,19 @@ def test_steps_pull_the_actor_onto_the_labels_and_leave_the_critic():
 
 @pytest.mark.slow
 def test_an_anchored_run_anchors_every_update_and_after_resume(tmp_path, monkeypatch):
-    """The scripted start's reopening states go into the checkpoint; each rollout starts with
-    anchor steps at the scheduled weight, before and after --resume; a run without the data
+    """The scripted start's reopening states go into the checkpoint; each update anchors at
+    the weight scheduled for its step, before and after --resume; a run without the data
     refuses to anchor on resume, naming the run."""
     calls: list[tuple[int, float]] = []
-    real = ReopenAnchor.step
+    real = AnchoredOptimizer.set_update
 
-    def spy(self, model, obs_rms, clip_obs, weight, **kw):
-        calls.append((len(self), weight))
-        return real(self, model, obs_rms, clip_obs, weight, **kw)
+    def spy(self, weight, rng):
+        calls.append((len(self.anchor), weight))
+        return real(self, weight, rng)
 
-    monkeypatch.setattr(ReopenAnchor, "step", spy)
+    monkeypatch.setattr(AnchoredOptimizer, "set_update", spy)
     cfg = TrainConfig.from_file(SMOKE)
-    cfg.probe_repeats, cfg.n_workers, cfg.total_timesteps = 0, 1, 64
+    cfg.probe_repeats, cfg.n_workers, cfg.total_timesteps = 0, 1, 128
     cfg.env.p_close_fingers, cfg.env.p_shallow_grasp = 0.5, 0.5
     cfg.scripted_start = dict(TINY)
     cfg.reopen_anchor = 1.0
@@ -101,14 +117,16 @@ def test_an_anchored_run_anchors_every_update_and_after_resume(tmp_path, monkeyp
     ckpt = torch.load(run / "checkpoint.pt", weights_only=True)
     n = len(ckpt["tensors"]["anchor"]["obs"])
     assert n > 0 and ckpt["tensors"]["anchor"]["labels"].shape == (n, ACTION_SIZE)
-    assert calls == [(n, 1.0)]  # one rollout of 64 steps, at step 0
-    cfg.total_timesteps = 128
+    assert calls == [(n, 1.0), (n, 0.25)]  # two rollouts of 64 steps, at steps 0 and 64
+    cfg.total_timesteps = 192
     train(cfg, run, resume=True)
-    assert calls == [(n, 1.0), (n, 0.25)]  # the same data, the weight of step 64
+    assert calls[2:] == [(n, 0.25)]  # the same data, the weight of step 128
     with open(run / "progress.csv") as f:
         rows = list(csv.DictReader(f))
-    assert [float(r["sched/reopen_anchor"]) for r in rows] == [1.0, 0.25]
-    assert all(math.isfinite(float(r["anchor_loss"])) for r in rows)
+    assert [float(r["sched/reopen_anchor"]) for r in rows] == [1.0, 0.25, 0.25]
+    # a row logs the update before its rollout (as policy_loss): none before the first
+    loss = [float(r["anchor_loss"]) for r in rows]
+    assert math.isnan(loss[0]) and math.isfinite(loss[1]) and loss[1] > 0
 
     # a run whose scripted start kept no anchor data cannot be anchored later
     plain = tmp_path / "plain"

@@ -7,9 +7,11 @@ candidate 24): the reward prices the back-off above the outer contacts it avoids
 the auxiliary imitation loss of DAPG (Rajeswaran et al., 2018) and of PPO+BC, restricted to the
 reopening states, so that PPO stays free everywhere else.
 
-It is taken as extra gradient steps on the PPO optimiser after each PPO update, as many as the
-update's own minibatch steps, rather than inside SB3's loss (which SB3 does not let one
-extend): the next rollout is collected by the anchored actor, so PPO's ratios stay on-policy.
+The term joins PPO's loss in each of its minibatch steps: `AnchoredOptimizer` wraps the
+policy's optimiser and, before each step, adds the gradient of weight x the anchor loss (a
+fresh minibatch of the anchor's states) to PPO's, then clips the sum as SB3 clips PPO's. (SB3's
+loss has no hook; separate imitation steps after each update, tried first, move the actor by
+Adam's step size whatever the weight, and held the return at a third of the recipe's.)
 The data (raw observations S and the expert's labels) come from the scripted start's DAgger
 rounds and travel in the checkpoint, so a resumed run anchors on the same states.
 """
@@ -58,29 +60,50 @@ class ReopenAnchor:
         y = torch.as_tensor(self.labels[i])
         return ((actor_mean(model)(x) - y) ** 2).sum(1).mean()
 
-    def step(
+
+class AnchoredOptimizer:
+    """The PPO optimiser with the anchor in each step: `step()` first adds `weight` x the
+    gradient of the anchor loss on a minibatch to the gradients PPO left, clips the sum to
+    `max_grad_norm`, then steps. Everything else (zero_grad, param_groups for SB3's learning
+    rate, state_dict for checkpoints) is the wrapped optimiser's."""
+
+    def __init__(
         self,
+        optimizer,
+        anchor: ReopenAnchor,
         model,
         obs_rms,
         clip_obs: float,
-        weight: float,
-        n_steps: int,
         batch_size: int,
         max_grad_norm: float,
-        rng: np.random.Generator,
-    ) -> float:
-        """`n_steps` gradient steps of `weight` x the loss on minibatches of `batch_size`, with
-        the model's own optimiser and gradient clipping; returns the mean unweighted loss."""
-        policy = model.policy
-        policy.set_training_mode(True)
-        total = 0.0
-        for _ in range(n_steps):
-            b = rng.integers(len(self), size=min(batch_size, len(self)))
-            loss = self.loss(model, obs_rms, clip_obs, b)
-            policy.optimizer.zero_grad()
-            (weight * loss).backward()
-            torch.nn.utils.clip_grad_norm_(policy.parameters(), max_grad_norm)
-            policy.optimizer.step()
-            total += float(loss.detach())
-        policy.set_training_mode(False)
-        return total / max(n_steps, 1)
+    ):
+        self.optimizer, self.anchor, self.model = optimizer, anchor, model
+        self.obs_rms, self.clip_obs = obs_rms, clip_obs
+        self.batch_size, self.max_grad_norm = batch_size, max_grad_norm
+        self.weight = 0.0
+        self.rng = np.random.default_rng(0)
+        self.losses: list[float] = []
+
+    def __getattr__(self, name):
+        return getattr(self.optimizer, name)
+
+    def set_update(self, weight: float, rng: np.random.Generator) -> None:
+        """The weight and minibatch stream of the coming update (functions of the env step, so
+        that a resumed run anchors as an uninterrupted one)."""
+        self.weight, self.rng = float(weight), rng
+
+    def mean_loss(self) -> float:
+        """The unweighted anchor loss averaged over the steps since the last call (nan: none)."""
+        out = float(np.mean(self.losses)) if self.losses else float("nan")
+        self.losses = []
+        return out
+
+    def step(self, closure=None):
+        if self.weight > 0:
+            n = len(self.anchor)
+            b = self.rng.integers(n, size=min(self.batch_size, n))
+            loss = self.anchor.loss(self.model, self.obs_rms, self.clip_obs, b)
+            (self.weight * loss).backward()  # onto the gradients of PPO's loss
+            torch.nn.utils.clip_grad_norm_(self.model.policy.parameters(), self.max_grad_norm)
+            self.losses.append(float(loss.detach()))
+        return self.optimizer.step(closure)

@@ -106,12 +106,11 @@ class TrainConfig:
     run's unless set), run once before the first rollout: the actor cloned from the scripted
     baseline by DAgger; None: PPO from random weights"""
     reopen_anchor: float = 0.0
-    """weight of the reopen anchor (`grasp_learning.reopen_anchor`; schedulable): least squares
-    of the actor's mean on the scripted start's expert labels at the states where the hand
-    reopens after a failure, as gradient steps after each PPO update (0: off; needs
-    scripted_start)"""
+    """weight of the reopen anchor (`grasp_learning.reopen_anchor`; schedulable) in PPO's loss:
+    least squares of the actor's mean on the scripted start's expert labels at the states where
+    the hand reopens after a failure (0: off; needs scripted_start)"""
     anchor_batch_size: int = 256
-    """minibatch of the reopen anchor's gradient steps"""
+    """anchor states drawn for each PPO minibatch step"""
     demo_at: int = 0
     """env step at which the back-off demonstration stage runs, once (0: never): DAgger
     (`grasp_learning.reopen_demo`) whose expert backs the wrist off at close-fingers starts, a
@@ -648,19 +647,10 @@ def train(
             n = self.model.num_timesteps
             self.used = {k: v for k, v in sched.values(n).items() if not k.startswith("env.")}
             self.used.update({f"env.{k}": v for k, v in apply_schedule().items()})
-            self.anchor_loss = float("nan")
-            weight = sched.value("reopen_anchor", n, cfg.reopen_anchor)
-            if weight > 0:  # after the last update, before the rollout: the anchored actor acts
-                rollout = cfg.n_envs * cfg.n_steps
-                self.anchor_loss = anchor.step(
-                    self.model,
-                    self.training_env.obs_rms,
-                    cfg.clip_obs,
-                    weight,
-                    n_steps=self.model.n_epochs * (rollout // self.model.batch_size),
-                    batch_size=cfg.anchor_batch_size,
-                    max_grad_norm=cfg.max_grad_norm,
-                    rng=np.random.default_rng([cfg.seed, n]),  # a function of the step: resumable
+            if anchor is not None:  # for the update after this rollout
+                self.model.policy.optimizer.set_update(
+                    sched.value("reopen_anchor", n, cfg.reopen_anchor),
+                    np.random.default_rng([cfg.seed, n]),
                 )
             if cfg.demo_at and n >= cfg.demo_at and state.get("demo") is None:
                 # between an update and the next rollout, so the rollout is the new actor's
@@ -713,7 +703,12 @@ def train(
                 "value_loss": logs.get("train/value_loss", float("nan")),
                 "approx_kl": logs.get("train/approx_kl", float("nan")),
                 "std": float(torch.exp(self.model.policy.log_std.detach()).mean()),
-                **({"anchor_loss": self.anchor_loss} if anchor is not None else {}),
+                # the reopen anchor's loss over the last update
+                **(
+                    {"anchor_loss": self.model.policy.optimizer.mean_loss()}
+                    if anchor is not None
+                    else {}
+                ),
                 # the scheduled values this rollout ran with, read back from the envs
                 **{f"sched/{k}": self.used.get(k, float("nan")) for k in sched.values(0)},
             }
@@ -773,7 +768,7 @@ def train(
                 print(f"scripted start: {out['wall_s']:.0f} s")
         anchor = None  # the reopen anchor's data: this run's scripted start's (or checkpoint's)
         if cfg.anchored() and not stop["now"]:
-            from grasp_learning.reopen_anchor import ReopenAnchor
+            from grasp_learning.reopen_anchor import AnchoredOptimizer, ReopenAnchor
 
             if "anchor" not in tensors:
                 raise SystemExit(
@@ -781,6 +776,15 @@ def train(
                     "scripted start ran with the anchor off, or met no reopening state)"
                 )
             anchor = ReopenAnchor.from_tensors(tensors["anchor"])
+            model.policy.optimizer = AnchoredOptimizer(
+                model.policy.optimizer,
+                anchor,
+                model,
+                venv.obs_rms,
+                cfg.clip_obs,
+                cfg.anchor_batch_size,
+                cfg.max_grad_norm,
+            )
             print(f"reopen anchor: {len(anchor)} reopening states")
         apply_schedule()  # before SB3's first reset draws the first episodes
         remaining = cfg.total_timesteps - model.num_timesteps
