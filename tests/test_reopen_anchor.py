@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
+from policy_parts import not_actor, unchanged
 
 from grasp_learning.reopen_anchor import AnchoredOptimizer, ReopenAnchor
 from grasp_learning.train import TrainConfig, make_model, make_venv, train
@@ -64,8 +65,7 @@ def test_anchored_steps_pull_the_actor_onto_the_labels_and_leave_the_critic():
         inner = model.policy.optimizer
         opt = AnchoredOptimizer(inner, anchor, model, venv.obs_rms, cfg.clip_obs, 64, 0.5)
         assert opt.param_groups is inner.param_groups and opt.state_dict() == inner.state_dict()
-        critic = [p.detach().clone() for p in model.policy.value_net.parameters()]
-        log_std = model.policy.log_std.detach().clone()
+        frozen = not_actor(model)
 
         def loss() -> float:
             with torch.no_grad():
@@ -85,9 +85,7 @@ def test_anchored_steps_pull_the_actor_onto_the_labels_and_leave_the_critic():
         assert loss() < 0.5 * before, (before, loss())
         mean = opt.mean_loss()
         assert math.isfinite(mean) and loss() < mean < 1.5 * before and np.isnan(opt.mean_loss())
-        for a, b in zip(critic, model.policy.value_net.parameters(), strict=True):
-            assert (a == b).all()
-        assert (log_std == model.policy.log_std).all()
+        assert unchanged(frozen, model)
     finally:
         venv.close()
 

@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
+from policy_parts import not_actor, unchanged
 
 from grasp_learning import scripted_start
 from grasp_learning.env import GraspVecEnv
@@ -60,8 +61,7 @@ def test_the_fit_moves_the_actor_onto_the_expert_and_sets_the_statistics():
     try:
         model = make_model(cfg, venv)
         actor = scripted_start.actor_mean(model)
-        critic = [p.detach().clone() for p in model.policy.value_net.parameters()]
-        log_std = model.policy.log_std.detach().clone()
+        frozen = not_actor(model)
         sc = scripted_start.ScriptedStartConfig(**TINY, seed=4)
 
         # held-out expert states and labels (another seed's episodes)
@@ -87,9 +87,7 @@ def test_the_fit_moves_the_actor_onto_the_expert_and_sets_the_statistics():
         assert out["rounds"][1]["samples"] > out["rounds"][0]["samples"] > 0
         assert venv.obs_rms.count == out["rounds"][1]["samples"]
         assert not np.allclose(venv.obs_rms.var[:n], 1.0)
-        for a, b in zip(critic, model.policy.value_net.parameters(), strict=True):
-            assert (a == b).all()
-        assert (log_std == model.policy.log_std).all()
+        assert unchanged(frozen, model)
     finally:
         venv.close()
 

@@ -15,6 +15,7 @@ import pytest
 
 from grasp_learning import study, trial
 from grasp_learning.config import EXTRA_REWARD_SCALES, PAPER_REWARD_SCALES
+from grasp_learning.train import TrainConfig
 
 ROOT = Path(__file__).resolve().parents[1]
 RECIPE = ROOT / "configs" / "grasp.json"
@@ -87,19 +88,31 @@ def test_rows_derive_from_the_recipe_by_one_switch():
     assert [j.name for j in one] == ["no_r3_s2"] and one[0].run_dir.endswith("study/no_r3_s2")
 
 
-def test_switches_remove_their_schedule_entries():
+def test_switches_remove_their_schedule_entries(tmp_path):
     recipe = study.load_recipe(RECIPE)
     recipe["schedule"] = {
         "learning_rate": [[0, 3e-4], [10, 1e-4]],
         "env.p_close_fingers": [[0, 0.0], [100, 0.2]],
         "env.reward_scales.enclose": [[0, 1.0], [100, 2.0]],
         "env.reward_scales.approach": [[0, 1.0], [100, 0.0]],
+        "reopen_anchor": [[0, 1.0], [100, 0.5]],
     }
-    sched = {r.name: set(study.derive(recipe, r.name, 1, 1000)["schedule"]) for r in study.ROWS}
+    recipe["reopen_anchor"], recipe["scripted_start"] = 1.0, {}
+    rows = {r.name: study.derive(recipe, r.name, 1, 1000) for r in study.ROWS}
+    sched = {name: set(d["schedule"]) for name, d in rows.items()}
     assert sched["complete"] == set(recipe["schedule"])
-    assert sched["no_key_states"] == set(recipe["schedule"]) - {"env.p_close_fingers"}
+    # the anchor's states are the key states' reopening and the scripted start's
+    assert sched["no_key_states"] == set(recipe["schedule"]) - {
+        "env.p_close_fingers",
+        "reopen_anchor",
+    }
     assert sched["no_r3"] == set(recipe["schedule"]) - {"env.reward_scales.enclose"}
     assert sched["paper_only"] == {"learning_rate", "env.p_close_fingers"}
+    for name, d in rows.items():
+        anchored = name not in ("no_key_states", "paper_only")
+        assert (d["reopen_anchor"] == 1.0) is anchored, name
+        (tmp_path / f"{name}.json").write_text(json.dumps(d))
+        TrainConfig.from_file(tmp_path / f"{name}.json")  # every row is a valid config
 
 
 def test_trial_range_and_paper_table():

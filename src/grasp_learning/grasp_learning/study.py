@@ -99,6 +99,12 @@ def _no_key_states(d: dict) -> None:
         d["env"][k] = 0.0
     _drop_schedule(d, [f"env.{k}" for k in KEY_STATE_KEYS])
     d["demo_at"] = 0  # the demonstration stage starts its expert from close-fingers states
+    _no_anchor(d)  # no key state, no reopening state to anchor on
+
+
+def _no_anchor(d: dict) -> None:
+    d["reopen_anchor"] = 0.0
+    _drop_schedule(d, ["reopen_anchor"])
 
 
 def _no_term(term: str) -> Callable[[dict], None]:
@@ -124,6 +130,7 @@ def _paper_only(d: dict) -> None:
     _drop_schedule(d, ["env.p_push", "env.p_lying"])
     d["demo_at"] = 0  # and learns recovery from the reward alone
     d["scripted_start"] = None  # from random weights, as the paper's PPO
+    _no_anchor(d)  # (it anchors on the scripted start's states)
 
 
 def _unchanged(d: dict) -> None:
@@ -904,6 +911,9 @@ def kept_parts(recipe: dict) -> str:
         "the scripted start (`scripted_start`: the actor cloned from the scripted baseline "
         "before PPO)"
         if recipe.get("scripted_start") is not None
+        else "",
+        "(but `no_key_states`) the reopen anchor (`reopen_anchor`)"
+        if recipe.get("reopen_anchor") or "reopen_anchor" in sched
         else "",
     ]
     return _and([p for p in parts if p])
