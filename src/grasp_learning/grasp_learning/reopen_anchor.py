@@ -5,13 +5,13 @@ Why: the scripted start's clone reopens cleanly at key-state starts (its expert 
 the fingers open), and PPO unlearns that within its first 0.5M steps (docs/design_notes.md,
 candidate 24): the reward prices the back-off above the outer contacts it avoids. The anchor is
 the auxiliary imitation loss of DAPG (Rajeswaran et al., 2018) and of PPO+BC, restricted to the
-reopening states, so that PPO stays free everywhere else.
+reopening states; elsewhere the loss is PPO's alone.
 
 The term joins PPO's loss in each of its minibatch steps: `AnchoredOptimizer` wraps the
 policy's optimiser and, before each step, adds the gradient of weight x the anchor loss (a
 fresh minibatch of the anchor's states) to PPO's, then clips the sum as SB3 clips PPO's. (SB3's
 loss has no hook; separate imitation steps after each update, tried first, move the actor by
-Adam's step size whatever the weight, and held the return at a third of the recipe's.)
+Adam's step size whatever the weight: design notes, candidate 26.)
 The data (raw observations S and the expert's labels) come from the scripted start's DAgger
 rounds and travel in the checkpoint, so a resumed run anchors on the same states.
 """
