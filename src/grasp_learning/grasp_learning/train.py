@@ -172,11 +172,10 @@ class TrainConfig:
         if not isinstance(self.demo_at, int) or isinstance(self.demo_at, bool) or self.demo_at < 0:
             raise ValueError(f"demo_at must be an env step >= 0, not {self.demo_at!r}")
         demo_config(self)
-        if self.anchored() and scripted_start_config(self) is None:
+        if scripted_start_config(self) is None and self.anchored():
             raise ValueError(
                 "reopen_anchor needs the scripted start (its data): set scripted_start"
             )
-        scripted_start_config(self)
         self.env.validate()
 
     def anchored(self) -> bool:
