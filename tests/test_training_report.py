@@ -158,3 +158,17 @@ def test_a_collected_note_is_kept_by_the_next_collect_and_printed(tmp_path):
     assert "- a probe ran beside it" in text
     training_report.collect(run, "grasp_s4", results, note="nothing beside it")
     assert "nothing beside it" in (results / "grasp_s4" / "run.json").read_text()
+
+
+def test_the_command_is_shown_without_a_machines_paths():
+    argv = [
+        "grasp_train",
+        "--config",
+        "/work/wt/configs/grasp.json",
+        "--run",
+        "/work/main/runs/grasp_s1",
+    ]
+    shown = training_report.shown_command([*argv, "--seed", "1", "--note", "/tmp/x"])
+    assert shown == (
+        "grasp_train --config configs/grasp.json --run runs/grasp_s1 --seed 1 --note /tmp/x"
+    )

@@ -215,6 +215,20 @@ def _pct(x: float | None) -> str:
     return "-" if x is None else f"{100 * x:.1f} %"
 
 
+def shown_command(argv: list[str]) -> str:
+    """The recorded `grasp_train` command as typed from the repository root: an absolute path
+    into a checkout's `runs/` or `configs/` (a run started from another worktree) loses the
+    checkout's own prefix, so the report shows no machine's paths."""
+    out = []
+    for a in argv:
+        for part in ("/runs/", "/configs/"):
+            if a.startswith("/") and part in a:
+                a = a[a.rindex(part) + 1 :]
+                break
+        out.append(a)
+    return " ".join(out)
+
+
 def _selected(ev: dict | None) -> str:
     """The evaluation the run's best/ (the policy gated) holds, replayed from its eval logs."""
     if ev is None:
@@ -360,7 +374,7 @@ def report(results: Path = RESULTS, doc: Path = DOC) -> str:
                 starts = info.get("starts") or [info]
                 first = starts[0]
                 lines += [
-                    f"- command: `{' '.join(first.get('argv', []))}`"
+                    f"- command: `{shown_command(first.get('argv', []))}`"
                     + (
                         f", resumed {len(starts) - 1} time(s) (`--resume`)"
                         if len(starts) > 1
