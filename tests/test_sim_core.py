@@ -631,3 +631,13 @@ def test_roi_pixels_are_exactly_those_whose_rays_enter_the_box():
             extra += len(set(got.tolist()) - enters)
             assert len(enters) > 0
     assert extra <= 10, extra  # 0 with this seed
+
+
+def test_a_dropped_object_is_not_shaken_any_more(sim):
+    """The shake force acts only while the grip holds: an object the hand never held gets at
+    most one 20 ms kick and then lies on the ground, instead of flying under 12 N for 10 s."""
+    sim.reset([0], [0], np.array([[0.3, 0.05]]), obj_yaw=[0.2])
+    res = lift.lift_test(sim, shake=True, rng=np.random.default_rng(3))[0]
+    assert res.reason == "dropped" and len(res.shake_forces) > 20, res.as_dict()
+    assert -0.01 < res.clearance < lift.MIN_CLEARANCE, res.clearance
+    assert np.all(sim.dist.shake == 0.0)

@@ -5,7 +5,8 @@ The lift starts when the interaction ends, whatever the state: the hand rises 0.
 Success: 10 s after the lift starts the object's lowest point is at least 5 cm above the ground
 and it touched at least two hand links throughout the hold. Shake: the same with a 12 N force
 at the object's centre of mass whose direction is redrawn uniformly on the sphere every 0.3 s
-once the hand is at the top.
+once the hand is at the top, until the grip is lost (a dropped object lies where it fell, so its
+clearance is the drop's, not a flight under the force).
 """
 
 from __future__ import annotations
@@ -76,7 +77,7 @@ def lift_test(
         sim.ctrl[:, sim.act_wrist] = wrist
         if shake and k >= rise_chunks and (k - rise_chunks) % period == 0:
             f = SHAKE_FORCE * random_unit(rng, n)
-            d.shake[:] = f
+            d.shake[:] = f * held[:, None]
             times.append(k * dt)
             for e in range(n):
                 forces[e].append(f[e].tolist())
@@ -85,6 +86,7 @@ def lift_test(
             lost = held & (sim.contacts().links < MIN_LINKS)
             t_lost[lost] = (k + 1) * dt
             held &= ~lost
+            d.shake[lost] = 0.0
     d.shake[:] = 0.0
     results = []
     finite = np.isfinite(sim.qpos).all(1)
