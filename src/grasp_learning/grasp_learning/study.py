@@ -23,11 +23,11 @@ carried, outer_contact) and r5's weight 1, the training lift phase, the size aug
 finger-3 cap, the scripted start (the actor cloned from the scripted baseline before PPO: with
 it a reward term's row measures what PPO's fine-tuning needs it for, not whether PPO finds the
 grasp without it) and, but in `no_key_states` (no reopening to anchor), the reopen anchor, the
-trainer (128 envs, PPO settings, the learning-rate schedule, the periodic
-selection of best/) and the simulator (rate-limited fingers). The row `paper_only` switches off
-everything of the recipe that the paper does not have: the paper's reward and weights (r5 0.3,
-every extra term 0), no lift phase, the four training objects only, finger 3's full range, no
-demonstration, no scripted start (from random weights) and no reopen anchor; the trainer and the simulator stay
+trainer (128 envs, PPO settings, the learning-rate schedule, the periodic selection of best/)
+and the simulator (rate-limited fingers). The row `paper_only` switches off everything of the
+recipe that the paper does not have: the paper's reward and weights (r5 0.3, every extra term
+0), no lift phase, the four training objects only, finger 3's full range, no demonstration, no
+scripted start (from random weights) and no reopen anchor; the trainer and the simulator stay
 (the paper states neither its PPO settings nor its hand's speed), and so do the key initial
 states at the recipe's probabilities (the paper gives none).
 """
