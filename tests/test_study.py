@@ -53,7 +53,9 @@ def test_rows_derive_from_the_recipe_by_one_switch():
         "env.p_shallow_grasp",
         *(["demo_at"] if recipe.get("demo_at") else []),  # its expert starts at close fingers
         *(["schedule"] if scheduled else []),  # a scheduled share would bring them back
+        *(["reopen_anchor"] if recipe.get("reopen_anchor") else []),  # nothing to anchor on
     }
+    assert no_keys["reopen_anchor"] == 0.0 and "reopen_anchor" not in no_keys["schedule"]
     assert not set(scheduled) & set(no_keys["schedule"])
     for r, term in study.R_TERMS.items():
         d = study.derive(recipe, f"no_{r}", 1, budget)
@@ -76,7 +78,7 @@ def test_rows_derive_from_the_recipe_by_one_switch():
     assert paper["env"]["p_close_fingers"] == base["env"]["p_close_fingers"]
     assert paper["env"]["p_push"] == 0.0 and paper["demo_at"] == 0  # static objects, reward only
     assert paper["env"]["p_lying"] == 0.0  # standing upright
-    assert paper["scripted_start"] is None  # from random weights
+    assert paper["scripted_start"] is None and paper["reopen_anchor"] == 0.0  # random weights
     assert paper["learning_rate"] == base["learning_rate"] and paper["n_envs"] == base["n_envs"]
     # the plan: seed 1 of each row, seed 2 of the complete recipe; one directory each
     jobs = study.plan(recipe, Path("runs/study"), [r.name for r in study.ROWS], None, 1000, 10)
