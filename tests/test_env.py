@@ -424,17 +424,18 @@ def test_lying_starts_put_the_objects_on_their_side_and_they_stay_there():
     assert lying.draw_start(0)[1].tip is not None  # unforced: lying
 
 
-def test_training_shake_acts_only_at_the_top_of_the_lift_phase(specs):
+def test_training_shake_acts_only_at_the_top_of_the_lift_phase(specs, monkeypatch):
     """p_shake: from the step the wrist reaches LIFT_HEIGHT in the lift phase, SHAKE_FORCE N
-    acts on the object's centre of mass, redrawn every shake_steps steps; none before the top,
-    none in an episode that does not shake, and the auto-reset clears it. Forced starts (the
-    trial runner's) and p_shake 0 draw no shake and keep their random streams."""
+    acts on the object's centre of mass, redrawn every shake_steps steps while the grip holds
+    (the lift test's rule); none before the top, none in an episode that does not shake, none
+    once the grip is lost, and the auto-reset clears it. Forced starts (the trial runner's)
+    and p_shake 0 draw no shake and keep their random streams."""
     from grasp_learning.env import shake_steps
     from grasp_msgs_py.services import SHAKE_FORCE
     from grasp_sim_node import lift
 
     cfg = EnvConfig(
-        episode_seconds=0.2, lift_seconds=2.4, p_close_fingers=0.0, p_shallow_grasp=0.0, p_shake=1
+        episode_seconds=0.2, lift_seconds=2.8, p_close_fingers=0.0, p_shallow_grasp=0.0, p_shake=1
     )
     env = GraspVecEnv(2, cfg, seed=4, objects=specs)
     env.force_start(1, obj=0, kind="normal", motion="static")  # forced: no shake
@@ -442,16 +443,30 @@ def test_training_shake_acts_only_at_the_top_of_the_lift_phase(specs):
     assert env.shaking.tolist() == [True, False]
     dt = env.sim.control_dt
     top = int(np.ceil(lift.LIFT_HEIGHT / (lift.LIFT_SPEED * dt) - 1e-9))
+    first = cfg.max_steps + top  # the step index (from 0) of the first step at the top
+    drop = first + 2 * shake_steps(dt) + 1  # the grip is lost after this step
+    n_steps = cfg.max_steps + cfg.lift_steps - 1  # stop before the auto-reset
+    assert drop + shake_steps(dt) < n_steps  # a redraw would come after the drop
+    real, step = env.sim.contacts, [0]
+
+    def contacts():  # the zero action holds nothing: the test says when the grip holds
+        c = real()
+        c.links[:] = lift.MIN_LINKS if step[0] <= drop else 0
+        return c
+
+    monkeypatch.setattr(env.sim, "contacts", contacts)
     forces = []
-    for _ in range(cfg.max_steps + cfg.lift_steps - 1):  # stop before the auto-reset
+    for step[0] in range(n_steps):
         env.step(np.zeros((2, 7)))
         forces.append(env.sim.dist.shake.copy())
     forces = np.array(forces)
-    first = cfg.max_steps + top  # the step index (from 0) of the first step at the top
     assert not forces[:first].any() and not forces[:, 1].any()
-    assert np.linalg.norm(forces[first:, 0], axis=1) == pytest.approx(SHAKE_FORCE)
-    changed = np.flatnonzero((np.diff(forces[first:, 0], axis=0) != 0).any(1)) + 1
-    assert changed.tolist() == list(range(shake_steps(dt), len(forces) - first, shake_steps(dt)))
+    held = forces[first : drop + 1, 0]
+    assert np.linalg.norm(held, axis=1) == pytest.approx(SHAKE_FORCE)
+    changed = np.flatnonzero((np.diff(held, axis=0) != 0).any(1)) + 1
+    assert changed.tolist() == list(range(shake_steps(dt), len(held), shake_steps(dt)))
+    assert not forces[drop + 1 :].any() and not env.shaking[0]
+    monkeypatch.undo()
     env.step(np.zeros((2, 7)))  # the episode ends: auto-reset
     assert not env.sim.dist.shake.any()
     plain = GraspVecEnv(1, EnvConfig(p_close_fingers=0.0, p_shallow_grasp=0.0), seed=5)

@@ -254,9 +254,10 @@ class GraspVecEnv:
         v, f = actions.to_physical(a, self.cfg.action)
         sim = self.sim
         lifting = self.steps >= self.cfg.max_steps  # the interaction is over: lift phase
+        shaken = np.zeros(self.n_envs, bool)
         if lifting.any():
             self._lift_command(lifting)
-            self._training_shake(lifting)
+            shaken = self._training_shake(lifting)
             if self.cfg.lift_frozen:  # the lift test's command: rise only, targets held
                 v[lifting] = 0.0
                 f[lifting] = self.last_targets[lifting]
@@ -267,6 +268,9 @@ class GraspVecEnv:
         res = self._perceive(np.arange(self.n_envs))
         c = sim.contacts()
         self.secured = secured = secured_contacts(c.inner_parts)
+        lost = shaken & (c.links < lift.MIN_LINKS)  # the lift test's rule: no grip, no shake
+        self.shaking[lost] = False
+        sim.dist.shake[lost] = 0.0
         object_vel = sim.object_vel()[:, :3]
         hand_rise = object_rise = None
         if lifting.any():
@@ -357,19 +361,19 @@ class GraspVecEnv:
         done = (self.steps[lifting] - self.cfg.max_steps) * lift.LIFT_SPEED * dt
         sim.vz[lifting] = np.clip((lift.LIFT_HEIGHT - done) / dt, 0.0, lift.LIFT_SPEED)
 
-    def _training_shake(self, lifting: np.ndarray) -> None:
+    def _training_shake(self, lifting: np.ndarray) -> np.ndarray:
         """The shake test's force on the objects of the shaking envs in their lift phase once
         the wrist has risen LIFT_HEIGHT: SHAKE_FORCE N at the centre of mass, its direction
         drawn uniformly on the sphere (from the env's stream) at the first step at the top and
-        every `shake_steps` steps after. The simulator's reset clears it."""
-        on = lifting & self.shaking
-        if not on.any():
-            return
+        every `shake_steps` steps after, until `advance` finds the grip lost. The simulator's
+        reset clears it. Returns the envs shaken this step."""
         dt = self.sim.control_dt
         top = int(np.ceil(lift.LIFT_HEIGHT / (lift.LIFT_SPEED * dt) - 1e-9))  # steps of rising
         held = self.steps - self.cfg.max_steps - top  # steps since the wrist reached the top
-        for e in np.flatnonzero(on & (held >= 0) & (held % shake_steps(dt) == 0)):
+        on = lifting & self.shaking & (held >= 0)
+        for e in np.flatnonzero(on & (held % shake_steps(dt) == 0)):
             self.sim.dist.shake[e] = SHAKE_FORCE * lift.random_unit(self.rngs[e], 1)[0]
+        return on
 
     def step(self, action: np.ndarray):
         """Returns obs (E, SIZE) float32, reward (E,), terminated (E,), truncated (E,), infos.
