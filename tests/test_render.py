@@ -66,9 +66,9 @@ def test_camera_matches_depth_image(tmp_path):
         "--out",
         str(tmp_path),
         "--width",
-        "160",
+        "256",
         "--height",
-        "120",
+        "192",
         "--x",
         "0.3",
         "--y",
@@ -79,7 +79,7 @@ def test_camera_matches_depth_image(tmp_path):
     red = (rgb[..., 0] > 150) & (rgb[..., 1] < 80) & (rgb[..., 2] < 80)  # the red cube
     assert red.sum() > 50
     sim = render.build_scene(render.parser().parse_args(["--x", "0.3", "--y", "0.0"]))
-    depth = render.depth_at_size(sim, 0, 1, 160, 120)
+    depth = render.depth_at_size(sim, 0, 1, 256, 192)
     rows, cols = np.nonzero(red)
     z_cube = depth[rows, cols]
     z_ground = np.nanmedian(depth[rows.min() - 10 : rows.min() - 2, cols.min() : cols.max()])

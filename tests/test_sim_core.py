@@ -588,6 +588,32 @@ def test_occlusion_groups_change_no_pixel(monkeypatch):
         assert (grouped.mask & ~np.isin(grouped.geom, sim.obj_vis_geom)).any()  # hand hides
 
 
+def test_the_cameras_see_the_floor_the_wrist_reaches():
+    """A pushed or sliding object the hand can chase stays in view: every point of the wrist's
+    range from the floor to 8 cm up (an object's lower part) is in some camera's frame, and
+    every point of the start area up to 15 cm in both (the paper's two views)."""
+    from grasp_sim_node.cameras import CameraRig
+    from grasp_sim_node.placement import AREA_X, AREA_Y
+    from grasp_sim_node.scene import WRIST_RANGE
+
+    rig = CameraRig()
+
+    def views(x_range, y_range, z):
+        x, y = np.meshgrid(np.linspace(*x_range, 61), np.linspace(*y_range, 61))
+        p = np.stack([x, y, np.full_like(x, z)], -1)
+        n = np.zeros(x.shape, int)
+        for c, cam in enumerate(rig.cameras):
+            uv, front = rig.project(c, p)
+            u, v = uv[..., 0], uv[..., 1]
+            n += front & (u >= 0) & (u <= cam.width - 1) & (v >= 0) & (v <= cam.height - 1)
+        return n
+
+    for z in (0.0, 0.04, 0.08):
+        assert views(WRIST_RANGE[0], WRIST_RANGE[1], z).min() >= 1
+    for z in (0.0, 0.08, 0.15):
+        assert views(AREA_X, AREA_Y, z).min() == len(rig.cameras) == 2
+
+
 def test_roi_pixels_are_exactly_those_whose_rays_enter_the_box():
     """CameraRig.roi_rays against brute force: every pixel's centre ray tested against the
     oriented box (slab method). The ROI holds every pixel whose ray enters the box, and beyond

@@ -19,9 +19,9 @@ class CameraSpec:
     name: str
     pos: tuple[float, float, float]  # world position of the optical centre
     lookat: tuple[float, float, float]
-    # 128x96 sees ~250 points of a 7 cm cube (two cameras) for ~60% of 160x120's rays
-    width: int = 128
-    height: int = 96
+    # 256x192 at the rig's distance: ~170 points of a 7 cm cube at a start (two cameras)
+    width: int = 256
+    height: int = 192
     fovy_deg: float = 55.0
 
     @property
@@ -61,9 +61,11 @@ class CameraSpec:
 
 # Two cameras in front of the workspace, one to each side, looking down at its middle; the hand
 # approaches from -x so they see the object's far side and top even while the hand wraps it.
+# Far enough out that the floor the wrist reaches (scene.WRIST_RANGE, x to 1.2 m) is in view:
+# a pushed or sliding object is never lost behind them while the hand chases it.
 DEFAULT_CAMERAS = (
-    CameraSpec("camera_1", pos=(0.75, 0.45, 0.55), lookat=(0.25, 0.0, 0.03)),
-    CameraSpec("camera_2", pos=(0.75, -0.45, 0.55), lookat=(0.25, 0.0, 0.03)),
+    CameraSpec("camera_1", pos=(1.45, 0.9, 1.07), lookat=(0.45, 0.0, 0.03)),
+    CameraSpec("camera_2", pos=(1.45, -0.9, 1.07), lookat=(0.45, 0.0, 0.03)),
 )
 
 
