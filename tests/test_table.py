@@ -11,6 +11,7 @@ import pytest
 
 from grasp_learning import report, table, trial
 from grasp_policy_node.baseline import BaselineController, BaselineParams
+from grasp_sim_node.cameras import rig_record
 
 ROWS = "static,baseline_restart_reactive"
 OBJECT = "cube"
@@ -146,6 +147,20 @@ def test_other_table_in_the_same_folder_is_refused(quick, capsys):
     with pytest.raises(SystemExit):
         table.main([a if a != ROWS else "static" for a in argv])
     assert "another table" in capsys.readouterr().err
+
+
+def test_a_table_of_another_camera_rig_is_refused(quick, tmp_path, capsys):
+    """The rig is part of a table's identity: trials cast from other cameras never mix."""
+    out, argv, _ = quick
+    other = tmp_path / "other_rig"
+    other.mkdir()
+    meta = json.loads((out / table.RUN_FILE).read_text())
+    assert meta["identity"]["cameras"] == rig_record()
+    meta["identity"]["cameras"][0]["pos"] = [0.75, 0.45, 0.55]
+    (other / table.RUN_FILE).write_text(json.dumps(meta))
+    with pytest.raises(SystemExit):
+        table.main([str(other) if a == str(out) else a for a in argv])
+    assert "differs in cameras" in capsys.readouterr().err
 
 
 def _table_rows(md: str) -> dict[tuple[str, str], list[str]]:

@@ -36,6 +36,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from grasp_learning import trial
+from grasp_sim_node.cameras import rig_record
 
 REPO = Path(__file__).resolve().parents[3]
 TRIALS_FILE = "trials.jsonl"
@@ -456,6 +457,7 @@ def _identity(args: argparse.Namespace, specs, indices: list[int], rows: list[st
         "noise": [bool(n) for n in args.noises],
         "tests": list(args.tests),
         "stack_trials": args.stack_trials,
+        "cameras": rig_record(),
     }
 
 

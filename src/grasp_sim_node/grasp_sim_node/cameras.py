@@ -69,6 +69,21 @@ DEFAULT_CAMERAS = (
 )
 
 
+def rig_record(cameras: tuple[CameraSpec, ...] = DEFAULT_CAMERAS) -> list[dict]:
+    """The rig as JSON-ready dicts: stored results name the scene they were measured in."""
+    return [
+        {
+            "name": c.name,
+            "pos": list(c.pos),
+            "lookat": list(c.lookat),
+            "width": c.width,
+            "height": c.height,
+            "fovy_deg": c.fovy_deg,
+        }
+        for c in cameras
+    ]
+
+
 class CameraRig:
     """Precomputed rays of a set of cameras and the pixels that can see a given box."""
 
