@@ -124,6 +124,17 @@ def test_a_gate_run_stores_every_trial_and_resumes_without_rerunning(tmp_path, c
     stored = (tmp_path / "trials.jsonl").read_text()
     assert gate.run("", tmp_path, policy="scripted", cells=cells, only=["cube"]) == recs
     assert (tmp_path / "trials.jsonl").read_text() == stored  # nothing ran twice
+    # the store names its gate: another policy, cell set or camera rig is refused
+    with pytest.raises(gate.StoreMismatch, match="differs in model, policy, weights_sha256"):
+        gate.run("models/ppo_grasp", tmp_path, cells=cells, only=["cube"])
+    ident = json.loads((tmp_path / gate.IDENTITY_FILE).read_text())
+    (tmp_path / gate.IDENTITY_FILE).write_text(json.dumps({**ident, "cameras": []}))
+    with pytest.raises(SystemExit):
+        gate.main(["--model", "", "--policy", "scripted", "--out", str(tmp_path)])
+    assert "another gate (differs in cells, cameras)" in capsys.readouterr().err  # all CELLS
+    (tmp_path / gate.IDENTITY_FILE).unlink()
+    with pytest.raises(gate.StoreMismatch, match="unknown origin"):
+        gate.run("", tmp_path, policy="scripted", cells=cells, only=["cube"])
     # the CLI reports from the stored trials; a gate with unmeasured lines exits 1
     assert gate.main(["--model", "", "--out", str(tmp_path), "--report-only"]) == 1
     out = json.loads((tmp_path / "gate.json").read_text())

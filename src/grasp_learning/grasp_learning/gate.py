@@ -10,13 +10,16 @@ starts >= 85 % lift each; >= 70 % recovered from each key state and >= 60 % from
 >= 60 % of the key-state trials recovered without an outer-surface contact while reopening;
 slide and carried not below the figures of the policy shipped before the recipe beyond their
 95 % Wilson intervals. Every trial is stored as it finishes (`trials.jsonl`), so an interrupted
-gate resumes; `gate.json` holds each line's value, threshold and verdict.
+gate resumes (into its own folder only: `identity.json` names the policy, cells and camera rig);
+`gate.json` holds each line's value, threshold and verdict.
 """
 
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
+import os
 import sys
 import time
 from dataclasses import dataclass
@@ -26,6 +29,7 @@ from grasp_learning import trial
 from grasp_learning.evaluate import load_env_config, make_policy
 from grasp_learning.stats import wilson
 from grasp_sim_node import objects as objmod
+from grasp_sim_node.cameras import rig_record
 
 # The previously shipped policy's unseen slide and carried lift (5 trials per object, trials
 # 20-24, 2026-12-18, Intel Xeon: issue "One training recipe", "The gate"): the recipe's policy
@@ -122,6 +126,45 @@ def load_trials(path: Path) -> list[dict]:
     return out
 
 
+IDENTITY_FILE = "identity.json"
+
+
+class StoreMismatch(ValueError):
+    """`--out` holds trials of another policy, trial set or camera rig."""
+
+
+def identity(model: str, policy: str, cells) -> dict:
+    """What must not change between the sessions of one stored gate: the policy (its weights'
+    hash), the cells and the camera rig the clouds are cast from."""
+    from grasp_policy_node.policy import WEIGHTS
+
+    weights = Path(model) / WEIGHTS
+    return {
+        "model": os.path.normpath(model) if model else "",
+        "policy": policy,
+        "weights_sha256": (
+            hashlib.sha256(weights.read_bytes()).hexdigest()
+            if policy == "learned" and weights.is_file()
+            else None
+        ),
+        "cells": [c.key for c in cells],
+        "cameras": rig_record(),
+    }
+
+
+def check_store(out: Path, ident: dict, records: list[dict]) -> None:
+    """Refuse to resume into trials another gate stored; record this gate's identity."""
+    path = out / IDENTITY_FILE
+    if path.exists():
+        stored = json.loads(path.read_text())
+        diff = [k for k in ident if stored.get(k) != ident[k]]
+        if diff:
+            raise StoreMismatch(f"{out} holds another gate (differs in {', '.join(diff)})")
+    elif records:
+        raise StoreMismatch(f"{out} holds trials without {IDENTITY_FILE}: of unknown origin")
+    path.write_text(json.dumps(ident, indent=2) + "\n")
+
+
 def run(
     model: str,
     out: Path,
@@ -130,12 +173,14 @@ def run(
     only: list[str] | None = None,
 ) -> list[dict]:
     """Run every missing (cell, object) batch of the gate (objects limited to `only`, for
-    tests); returns all stored trial records."""
+    tests); returns all stored trial records. Raises StoreMismatch if `out` holds another
+    gate's trials."""
     from grasp_policy_node.policy import read_card
 
     out.mkdir(parents=True, exist_ok=True)
     path = out / "trials.jsonl"
     records = load_trials(path)
+    check_store(out, identity(model, policy, cells), records)
     done = {(r["cell"], r["obj"]) for r in records}
     card = read_card(model) if policy == "learned" else None
     cfg = load_env_config(None, card)
@@ -313,6 +358,8 @@ def main(argv: list[str] | None = None) -> int:
         )
     except PolicyLoadError as e:
         ap.error(f"--model: {e}")
+    except StoreMismatch as e:
+        ap.error(f"--out: {e}: use a new --out")
     v = verdicts(records)
     v.update(
         model=str(args.model),
