@@ -9,7 +9,7 @@ points are exactly those of the full frame (a test compares them).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 
 import numpy as np
 
@@ -71,17 +71,7 @@ DEFAULT_CAMERAS = (
 
 def rig_record(cameras: tuple[CameraSpec, ...] = DEFAULT_CAMERAS) -> list[dict]:
     """The rig as JSON-ready dicts: stored results name the scene they were measured in."""
-    return [
-        {
-            "name": c.name,
-            "pos": list(c.pos),
-            "lookat": list(c.lookat),
-            "width": c.width,
-            "height": c.height,
-            "fovy_deg": c.fovy_deg,
-        }
-        for c in cameras
-    ]
+    return [{**asdict(c), "pos": list(c.pos), "lookat": list(c.lookat)} for c in cameras]
 
 
 class CameraRig:
