@@ -69,3 +69,35 @@ def test_env_throughput_what_if_runs_the_env_and_its_physics_at_that_rate(bench,
     with pytest.raises(SystemExit):
         throughput.main(["--substeps", "0"])
     assert "--substeps must be >= 1, got 0" in capsys.readouterr().err
+
+
+def test_train_throughput_times_each_update_stage_of_the_schedule(bench, tmp_path):
+    """The recipe's rate is its whole budget's: a schedule that changes the minibatch size
+    splits the budget into stages of one update cost, each weighted by its steps."""
+    tt = bench("train_throughput")
+    total = 4_500_000
+    stages = tt.update_stages(tt.RECIPE)
+    assert sum(share for share, _ in stages) == pytest.approx(1.0)
+    assert [v["batch_size"] for _, v in stages] == [256, 512]
+    assert stages[0][0] == pytest.approx(1_500_000 / total)
+    config = tmp_path / "config.json"
+    config.write_text(
+        '{"total_timesteps": 1000, "n_envs": 4, "n_workers": 1, "n_steps": 8, "batch_size": 8,'
+        ' "schedule": {"batch_size": {"points": [[0, 8], [250, 16], [500, 16], [750, 32]],'
+        ' "interp": "step"}}}'
+    )
+    assert tt.update_stages(config) == [
+        (0.25, {"batch_size": 8, "n_epochs": 5}),
+        (0.5, {"batch_size": 16, "n_epochs": 5}),
+        (0.25, {"batch_size": 32, "n_epochs": 5}),
+    ]
+    # a stage twice as slow over half the steps: 2/3 of the fast stage's rate in all
+    assert tt.recipe_rate([100.0, 50.0], [(0.5, {}), (0.5, {})]) == pytest.approx(200 / 3)
+
+
+def test_train_throughput_times_the_loop_with_a_stage_fixed(bench):
+    """One stage's rate: the scheduled value fixed, the update's share of the time measured."""
+    tt = bench("train_throughput")
+    smoke = Path(tt.ROOT) / "configs" / "smoke.json"
+    rate, update_share = tt.train_rate(smoke, rollouts=2, fixed={"batch_size": 16})
+    assert rate > 0 and 0.0 < update_share < 1.0

@@ -11,6 +11,7 @@ import pytest
 
 from grasp_learning import report, table, trial
 from grasp_policy_node.baseline import BaselineController, BaselineParams
+from grasp_policy_node.policy import weights_sha256
 from grasp_sim_node.cameras import rig_record
 
 ROWS = "static,baseline_restart_reactive"
@@ -161,6 +162,21 @@ def test_a_table_of_another_camera_rig_is_refused(quick, tmp_path, capsys):
     with pytest.raises(SystemExit):
         table.main([str(other) if a == str(out) else a for a in argv])
     assert "differs in cameras" in capsys.readouterr().err
+
+
+def test_a_table_of_other_weights_in_the_same_folder_is_refused(quick, tmp_path, capsys):
+    """A policy retrained into the same model folder is another table: its weights' hash is
+    part of the identity, not only the folder's path."""
+    out, argv, _ = quick
+    other = tmp_path / "retrained"
+    other.mkdir()
+    meta = json.loads((out / table.RUN_FILE).read_text())
+    assert meta["identity"]["weights_sha256"] == weights_sha256("models/ppo_grasp")
+    meta["identity"]["weights_sha256"] = "0" * 64
+    (other / table.RUN_FILE).write_text(json.dumps(meta))
+    with pytest.raises(SystemExit):
+        table.main([str(other) if a == str(out) else a for a in argv])
+    assert "differs in weights_sha256" in capsys.readouterr().err
 
 
 def _table_rows(md: str) -> dict[tuple[str, str], list[str]]:

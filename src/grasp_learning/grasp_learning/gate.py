@@ -17,7 +17,6 @@ gate resumes (into its own folder only: `identity.json` names the policy, cells 
 from __future__ import annotations
 
 import argparse
-import hashlib
 import json
 import os
 import sys
@@ -136,17 +135,12 @@ class StoreMismatch(ValueError):
 def identity(model: str, policy: str, cells) -> dict:
     """What must not change between the sessions of one stored gate: the policy (its weights'
     hash), the cells and the camera rig the clouds are cast from."""
-    from grasp_policy_node.policy import WEIGHTS
+    from grasp_policy_node.policy import weights_sha256
 
-    weights = Path(model) / WEIGHTS
     return {
         "model": os.path.normpath(model) if model else "",
         "policy": policy,
-        "weights_sha256": (
-            hashlib.sha256(weights.read_bytes()).hexdigest()
-            if policy == "learned" and weights.is_file()
-            else None
-        ),
+        "weights_sha256": weights_sha256(model) if policy == "learned" else None,
         "cells": [c.key for c in cells],
         "cameras": rig_record(),
     }

@@ -448,9 +448,14 @@ def _only(ctx: Context, obj: str) -> Context:
 
 
 def _identity(args: argparse.Namespace, specs, indices: list[int], rows: list[str]) -> dict:
-    """What must not change between the sessions of one stored table."""
+    """What must not change between the sessions of one stored table: the policy (its path and
+    its weights' hash: a policy retrained into the same folder is another table), the trials,
+    the rig."""
+    from grasp_policy_node.policy import weights_sha256
+
     return {
         "model": os.path.normpath(str(args.model)),
+        "weights_sha256": weights_sha256(args.model),
         "objects": [{"name": s.name, "source": s.source} for s in specs],
         "indices": indices,
         "rows": rows,

@@ -10,6 +10,7 @@ or corruption (PolicyLoadError).
 
 from __future__ import annotations
 
+import hashlib
 import json
 from dataclasses import asdict
 from pathlib import Path
@@ -42,6 +43,13 @@ def build_actor(
         size = h
     layers.append(torch.nn.Linear(size, act_size))
     return torch.nn.Sequential(*layers)
+
+
+def weights_sha256(model_dir: str | Path) -> str | None:
+    """The hex SHA-256 of a model's weights file (None if it has none): what names a trained
+    policy in stored results, wherever its folder lies."""
+    path = Path(model_dir) / WEIGHTS
+    return hashlib.sha256(path.read_bytes()).hexdigest() if path.is_file() else None
 
 
 def read_card(model_dir: str | Path) -> dict:
