@@ -12,7 +12,9 @@ imports: what a longer run dilutes), the load average before and after and the m
 At the default size Ray's start dominates: the ratio says what it costs on tiny jobs, the
 projection what it costs on a study run of an hour.
 
-    python benchmarks/ray_overhead.py [--steps 1024] [--jobs 2] [--repeats 1]
+    python benchmarks/ray_overhead.py [--steps 1024] [--jobs 2] [--repeats 1] [--json OUT]
+
+`--json results/ablation/ray_overhead.json` stores the figures `grasp_study --report` quotes.
 """
 
 from __future__ import annotations
@@ -83,6 +85,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--steps", type=int, default=1024, help="env steps of the job's training")
     ap.add_argument("--jobs", type=int, default=2, help="study jobs per side")
     ap.add_argument("--repeats", type=int, default=1, help="rounds of plain, then Ray")
+    ap.add_argument("--json", type=Path, metavar="OUT", help="write the figures here")
     ap.add_argument("--child", choices=("plain", "ray"), help=argparse.SUPPRESS)
     ap.add_argument("--root", type=Path, help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
@@ -93,8 +96,10 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     from machine_probe import describe, probe
 
-    print(f"load average {os.getloadavg()[0]:.2f} ({os.cpu_count()} CPUs) before")
-    print(describe(probe()), flush=True)
+    load_before = os.getloadavg()[0]
+    print(f"load average {load_before:.2f} ({os.cpu_count()} CPUs) before")
+    before = probe()
+    print(describe(before), flush=True)
     plain, ray = [], []
     for r in range(args.repeats):
         print(f"round {r + 1}/{args.repeats}: {args.jobs} jobs of {args.steps} env steps (smoke)")
@@ -102,13 +107,35 @@ def main(argv: list[str] | None = None) -> int:
         ray.append(timed("ray", args.steps, args.jobs))
     p, q = statistics.median(plain), statistics.median(ray)
     cost = q - p
-    print(f"load average {os.getloadavg()[0]:.2f} after")
+    load_after = os.getloadavg()[0]
+    print(f"load average {load_after:.2f} after")
+    projected = 1 + max(cost, 0.0) / (args.jobs * STUDY_RUN_S)
     print(
         f"plain {p:.1f} s, through Ray {q:.1f} s: ratio {q / p:.3f} (limit 1.05); Ray's cost "
         f"{cost:+.1f} s for {args.jobs} jobs: on study runs of {STUDY_RUN_S / 3600:.0f} h a "
-        f"ratio of at most {1 + max(cost, 0.0) / (args.jobs * STUDY_RUN_S):.4f} per study "
+        f"ratio of at most {projected:.4f} per study "
         f"of {args.jobs} jobs, {1 + max(cost, 0.0) / STUDY_RUN_S:.4f} were it all one job's"
     )
+    if args.json:
+        from grasp_learning.machine import describe as machine
+
+        record = {
+            "command": "python benchmarks/ray_overhead.py " + " ".join(argv or sys.argv[1:]),
+            "steps": args.steps,
+            "jobs": args.jobs,
+            "plain_s": plain,
+            "ray_s": ray,
+            "ratio": q / p,
+            "ray_cost_s": cost,
+            "study_run_s": STUDY_RUN_S,
+            "projected_ratio": projected,
+            "load_before": load_before,
+            "load_after": load_after,
+            "probe_before_text": describe(before),
+            "machine": machine(),
+        }
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps(record, indent=2) + "\n")
     return 0
 
 

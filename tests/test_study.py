@@ -227,10 +227,27 @@ def test_report_without_runs_claims_nothing(tmp_path):
         cells = [c.strip() for c in line.strip("|").split("|")]
         assert cells[2:6] == ["not measured yet"] * 4  # ours: nothing, whatever the paper says
     assert "No run evaluated yet." in text and "No learning curves yet" in text
+    assert "Ray's overhead: not measured yet" in text
 
 
 def test_report_of_stored_runs(tmp_path):
     _fake_runs(tmp_path / "results")
+    bench = {
+        "command": "python benchmarks/ray_overhead.py --json x.json",
+        "steps": 1024,
+        "jobs": 2,
+        "plain_s": [40.0],
+        "ray_s": [46.0],
+        "ratio": 1.15,
+        "ray_cost_s": 6.0,
+        "study_run_s": 3600.0,
+        "projected_ratio": 1.0008,
+        "load_before": 0.1,
+        "load_after": 1.9,
+        "probe_before_text": "machine probe (...)",
+        "machine": {"cpu": "AMD EPYC", "cpus": 2},
+    }
+    (tmp_path / "results" / study.RAY_OVERHEAD).write_text(json.dumps(bench))
     text = study.report(tmp_path / "results", tmp_path / "docs" / "ablation.md").read_text()
     assert (
         "| Complete reward set | seed 1 | ✓ 100 % | ✓ 100 % | ✓ 100 % / 100 % | ✓ 100 % |" in text
@@ -239,6 +256,8 @@ def test_report_of_stored_runs(tmp_path):
     assert "| complete_s1 | `best/` @ 1000 | static | 40/40 = 100 % (91 %-100 %) ✓" in text
     assert text.count("not measured yet") == 4 * (len(study.ROWS) - 2)
     assert "## Where we disagree with the paper" in text and "None among" in text
+    assert "plain 40.0 s, through Ray 46.0 s, ratio 1.150" in text
+    assert "a ratio of 1.0008 (limit 1.05). Machine: AMD EPYC (2 CPUs)" in text
 
 
 def _study_cmd(root: Path) -> list[str]:

@@ -44,6 +44,7 @@ import json
 import os
 import shutil
 import socket
+import statistics
 import sys
 import time
 from collections.abc import Callable
@@ -1158,9 +1159,34 @@ def report(results: Path, out: Path, figures: Path | None = None, smooth: int = 
         ]
     else:
         L += ["No run stored yet."]
+    L += ["", *_ray_overhead(results / RAY_OVERHEAD)]
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text("\n".join(L) + "\n")
     return out
+
+
+RAY_OVERHEAD = "ray_overhead.json"  # benchmarks/ray_overhead.py --json, beside the runs
+
+
+def _ray_overhead(path: Path) -> list[str]:
+    """What the Ray layer costs against the same jobs run plainly (the issue allows 5 %)."""
+    if not path.exists():
+        return [
+            "Ray's overhead: not measured yet "
+            f"(`python benchmarks/ray_overhead.py --json results/ablation/{RAY_OVERHEAD}`)."
+        ]
+    b = json.loads(path.read_text())
+    mach = b.get("machine", {})
+    return [
+        f"Ray's overhead (`{b['command']}`, {b['jobs']} smoke jobs of {b['steps']} env steps "
+        f"each side): plain {statistics.median(b['plain_s']):.1f} s, through Ray "
+        f"{statistics.median(b['ray_s']):.1f} s, ratio {b['ratio']:.3f} on these tiny jobs; "
+        f"Ray's cost {b['ray_cost_s']:+.1f} s per study (its start, shutdown and the task "
+        f"workers' imports), on runs of {b['study_run_s'] / 3600:.0f} h a ratio of "
+        f"{b['projected_ratio']:.4f} (limit 1.05). Machine: {mach.get('cpu', '?')} "
+        f"({mach.get('cpus', '?')} CPUs), load {b['load_before']:.2f} before and "
+        f"{b['load_after']:.2f} after; {b['probe_before_text']}."
+    ]
 
 
 # ----------------------------------------------------------------------------- CLI
