@@ -115,7 +115,38 @@ def test_ship_decision_comes_from_the_stored_gates(tmp_path):
     text = training_report.report(results, doc)
     assert "## The shipped policy on the same gate" in text
     assert "`models/ppo_grasp` stays**: no seed of the recipe passes the gate (the best, " in text
-    assert "`grasp_s1`, passes 2 of 12 lines; the shipped policy 1)" in text
+    assert "`grasp_s1`, passes 2 of 12 lines; the shipped policy 1; the two not both cast" in text
+    assert "its camera rig **not recorded**" in text  # neither gate names its rig
+
+
+def test_gates_of_another_camera_rig_are_named_and_never_compared(tmp_path):
+    """A gate names its rig (identity.json); a seed that passes is not weighed against a
+    shipped gate cast from another rig, and the report says so."""
+    from grasp_learning.train import RECIPE
+    from grasp_sim_node.cameras import rig_record
+
+    results, doc = tmp_path / "results", tmp_path / "docs" / "training.md"
+    _fake_run(results / "grasp_s1", 1, [0.25, 0.95])
+    recipe = TrainConfig.from_file(RECIPE).to_dict()
+    (results / "grasp_s1" / "config.json").write_text(json.dumps({**recipe, "seed": 1}))
+    seed_gate = results / "grasp_s1" / "gate"
+    seed_gate.mkdir()
+    (seed_gate / "gate.json").write_text(
+        json.dumps({**gate.verdicts(_curve_records(10, 17)), "all_pass": True})
+    )
+    (seed_gate / gate.IDENTITY_FILE).write_text(json.dumps({"cameras": rig_record()}))
+    shipped = results / "ppo_grasp" / "gate"
+    shipped.mkdir(parents=True)
+    (shipped / "gate.json").write_text(json.dumps(gate.verdicts(_curve_records(10, 10))))
+    old_rig = [{**c, "pos": [0.75, 0.45, 0.55]} for c in rig_record()]
+    (shipped / gate.IDENTITY_FILE).write_text(json.dumps({"cameras": old_rig}))
+    text = training_report.report(results, doc)
+    assert "- the gate: cast from this tree's camera rig" in text
+    assert "results/ppo_grasp/gate`), cast from **another camera rig** than this tree's:" in text
+    assert "**Ship decision pending**" in text and "replaces" not in text
+    (shipped / gate.IDENTITY_FILE).write_text(json.dumps({"cameras": rig_record()}))
+    text = training_report.report(results, doc)
+    assert "**Ship decision: `grasp_s1`**" in text and "pending" not in text
 
 
 def test_a_gate_stored_before_the_misses_field_gets_them_from_its_trials(tmp_path):

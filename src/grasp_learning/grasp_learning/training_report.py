@@ -49,7 +49,7 @@ def collect(run: Path, name: str, results: Path = RESULTS, note: str | None = No
         info.write_text(json.dumps({**data, "note": note or old}, indent=2) + "\n")
     gated = [run / "gate"] + sorted((run / "curve").glob("*"))
     for src in gated:
-        for f in ("gate.json", "trials.jsonl"):
+        for f in ("gate.json", "trials.jsonl", gate.IDENTITY_FILE):
             if (src / f).exists():
                 to = dst / src.relative_to(run)
                 to.mkdir(parents=True, exist_ok=True)
@@ -115,14 +115,34 @@ def recipe_differences(cfg: dict) -> list[str]:
     return [k for k in _diff(cfg, recipe) if k not in ("seed", "total_timesteps")]
 
 
+def gate_rig(folder: Path) -> str:
+    """Which camera rig a stored gate's clouds were cast from: "this" (the tree's own,
+    `cameras.rig_record`), "another", or "unrecorded" (a gate stored before gates named it)."""
+    from grasp_sim_node.cameras import rig_record
+
+    path = folder / gate.IDENTITY_FILE
+    if not path.exists():
+        return "unrecorded"
+    return "this" if json.loads(path.read_text()).get("cameras") == rig_record() else "another"
+
+
+RIG_WORDS = {
+    "this": "cast from this tree's camera rig",
+    "another": "cast from **another camera rig** than this tree's",
+    "unrecorded": "its camera rig **not recorded** (stored before gates named theirs)",
+}
+
+
 def read_gate(folder: Path) -> dict | None:
-    """A stored gate's verdicts; what its trials say about unrecovered trials is recomputed from
-    its `trials.jsonl` when its `gate.json` predates that field."""
+    """A stored gate's verdicts and camera rig (`rig`: gate_rig's word); what its trials say
+    about unrecovered trials is recomputed from its `trials.jsonl` when its `gate.json`
+    predates that field."""
     if not (folder / "gate.json").exists():
         return None
     v = json.loads((folder / "gate.json").read_text())
     if "recovery_misses" not in v and (folder / "trials.jsonl").exists():
         v["recovery_misses"] = gate.recovery_misses(gate.load_trials(folder / "trials.jsonl"))
+    v["rig"] = gate_rig(folder)
     return v
 
 
@@ -278,7 +298,8 @@ def ship_lines(results: Path, runs: list[tuple[Path, dict]]) -> list[str]:
         "## The shipped policy on the same gate",
         "",
         f"`models/ppo_grasp` on the rate-limited simulator, the same trials "
-        f"(`grasp_gate --model models/ppo_grasp --out results/{SHIPPED_GATE.parent}`):",
+        f"(`grasp_gate --model models/ppo_grasp --out results/{SHIPPED_GATE.parent}`), "
+        f"{RIG_WORDS[shipped['rig']]}:",
         "",
         gate.table(shipped),
         "",
@@ -286,6 +307,12 @@ def ship_lines(results: Path, runs: list[tuple[Path, dict]]) -> list[str]:
     passing = [
         s for _f, s in runs if s["gate"] is not None and s["gate"]["all_pass"] and not s["differs"]
     ]
+    if passing and (shipped["rig"] != "this" or any(s["gate"]["rig"] != "this" for s in passing)):
+        lines.append(
+            "**Ship decision pending**: a seed passes the gate, but the gates to compare were not "
+            "all cast from this tree's camera rig; gate them again into fresh folders first."
+        )
+        return lines + [""]
     if not passing:
         gated = [s for _f, s in runs if s["gate"] is not None and not s["differs"]]
         best = max(gated, key=lambda s: s["gate"]["passed"], default=None)
@@ -293,7 +320,13 @@ def ship_lines(results: Path, runs: list[tuple[Path, dict]]) -> list[str]:
             "**Ship decision: `models/ppo_grasp` stays**: no seed of the recipe passes the gate"
             + (
                 f" (the best, `{best['name']}`, passes {best['gate']['passed']} of "
-                f"{len(best['gate']['lines'])} lines; the shipped policy {shipped['passed']})."
+                f"{len(best['gate']['lines'])} lines; the shipped policy {shipped['passed']}"
+                + (
+                    ""
+                    if shipped["rig"] == best["gate"]["rig"] == "this"
+                    else "; the two not both cast from this tree's camera rig"
+                )
+                + ")."
                 if best
                 else "."
             )
@@ -404,7 +437,7 @@ def report(results: Path = RESULTS, doc: Path = DOC) -> str:
             if s["gate"] is None:
                 lines.append("- not gated yet (`grasp_gate`).")
             else:
-                lines += ["", gate.table(s["gate"])]
+                lines += [f"- the gate: {RIG_WORDS[s['gate']['rig']]}", "", gate.table(s["gate"])]
             lines.append("")
             if s["curve"]:
                 lines += curve_lines(s, _f)
