@@ -203,3 +203,32 @@ def test_the_command_is_shown_without_a_machines_paths():
     assert shown == (
         "grasp_train --config configs/grasp.json --run runs/grasp_s1 --seed 1 --note /tmp/x"
     )
+
+
+def test_training_speed_is_read_from_the_stored_benchmark(tmp_path):
+    """The benchmark's figures, its stages of one update cost included, as stored."""
+    results, doc = tmp_path / "results", tmp_path / "docs" / "training.md"
+    results.mkdir()
+    bench = {
+        "training": [900.0, 1000.0, 1100.0],
+        "env_best_two_workers": [1400.0, 1500.0, 1600.0],
+        "ratio": 1000.0 / 1500.0,
+        "eval_share": 0.04,
+        "machine": {"cpu": "AMD EPYC"},
+        "probe_before_text": "probe A",
+        "probe_after_text": "probe B",
+        "stages": [
+            {"share": 1 / 3, "batch_size": 256, "n_epochs": 5},
+            {"share": 2 / 3, "batch_size": 512, "n_epochs": 5},
+        ],
+        "training_stages": [
+            [{"rate": 800.0 + 10 * r, "update_share": 0.25}, {"rate": 1100.0, "update_share": 0.1}]
+            for r in range(3)
+        ],
+    }
+    (results / "train_throughput.json").write_text(json.dumps(bench))
+    text = training_report.report(results, doc)
+    assert "training 1000 env steps/s against the env's best two-worker rate 1500 (ratio" in text
+    assert "0.67, goal >= 0.80); evaluation 4.0 % of the wall time" in text
+    assert "| batch_size 256, n_epochs 5 | 33 % | 810 | 25 % |" in text
+    assert "| batch_size 512, n_epochs 5 | 67 % | 1100 | 10 % |" in text

@@ -460,11 +460,29 @@ def report(results: Path = RESULTS, doc: Path = DOC) -> str:
             + f". Machine: {t.get('machine', {}).get('cpu', '?')}; probe before: "
             f"{t.get('probe_before_text', '?')}, after: {t.get('probe_after_text', '?')}",
             "",
+            *_stage_lines(t),
         ]
     text = "\n".join(lines).rstrip() + "\n"
     doc.parent.mkdir(parents=True, exist_ok=True)
     doc.write_text(text)
     return text
+
+
+def _stage_lines(t: dict) -> list[str]:
+    """The benchmark's stages of one update cost: their rates and the update's share."""
+    if not t.get("stages"):
+        return []
+    lines = ["| stage | share of the steps | training env steps/s (median) | update's share |"]
+    lines.append("|---|---|---|---|")
+    for i, st in enumerate(t["stages"]):
+        runs = [rep[i] for rep in t["training_stages"]]
+        values = ", ".join(f"{k} {v}" for k, v in st.items() if k != "share")
+        lines.append(
+            f"| {values} | {100 * st['share']:.0f} % | "
+            f"{np.median([r['rate'] for r in runs]):.0f} | "
+            f"{100 * np.median([r['update_share'] for r in runs]):.0f} % |"
+        )
+    return lines + [""]
 
 
 def main(argv: list[str] | None = None) -> int:
