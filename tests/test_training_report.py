@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import json
 
+import pytest
+
 from grasp_learning import gate, training_report, trial
 from grasp_learning.train import TrainConfig
 
@@ -232,3 +234,20 @@ def test_training_speed_is_read_from_the_stored_benchmark(tmp_path):
     assert "0.67, goal >= 0.80); evaluation 4.0 % of the wall time" in text
     assert "| batch_size 256, n_epochs 5 | 33 % | 810 | 25 % |" in text
     assert "| batch_size 512, n_epochs 5 | 67 % | 1100 | 10 % |" in text
+
+
+def test_collect_refuses_to_mix_another_runs_results(tmp_path):
+    """A results folder holding another run (its first start differs) is not collected into:
+    the old run's gate and curve points would stand beside the new one's."""
+    run, results = tmp_path / "runs" / "grasp_s5", tmp_path / "results"
+    _fake_run(run, 5, [0.5])
+    start = {"started": "2026-12-25T11:33:47Z", "git_commit": "690f483"}
+    (run / "run.json").write_text(json.dumps({"starts": [start]}))
+    training_report.collect(run, "grasp_s5", results)
+    training_report.collect(run, "grasp_s5", results)  # the same run again: fine
+    (run / "run.json").write_text(json.dumps({"starts": [{**start, "started": "later"}]}))
+    with pytest.raises(
+        SystemExit, match="holds another run .started 2026-12-25T11:33:47Z at 690f483"
+    ):
+        training_report.collect(run, "grasp_s5", results)
+    assert json.loads((results / "grasp_s5" / "run.json").read_text())["starts"][0] == start

@@ -36,10 +36,17 @@ def collect(run: Path, name: str, results: Path = RESULTS, note: str | None = No
     beside it, how it was stopped) goes into the copy's run.json, printed under the run; a
     collect without one keeps the note an earlier collect stored."""
     dst = results / name
-    dst.mkdir(parents=True, exist_ok=True)
     found = [f for f in SMALL if (run / f).exists()]
     if "progress.csv" not in found:
         raise SystemExit(f"{run}: no progress.csv (is this a grasp_train run folder?)")
+    old_start, start = _first_start(dst / "run.json"), _first_start(run / "run.json")
+    if old_start and start and old_start != start:
+        raise SystemExit(
+            f"{dst} holds another run (started {old_start['started']} at "
+            f"{str(old_start['git_commit'])[:7]}): its gate and curve points would mix with this "
+            "one's; remove it first or collect with another --as"
+        )
+    dst.mkdir(parents=True, exist_ok=True)
     info = dst / "run.json"
     old = json.loads(info.read_text()).get("note") if info.exists() else None
     for f in found:
@@ -55,6 +62,15 @@ def collect(run: Path, name: str, results: Path = RESULTS, note: str | None = No
                 to.mkdir(parents=True, exist_ok=True)
                 shutil.copy2(src / f, to / f)
     return dst
+
+
+def _first_start(path: Path) -> dict | None:
+    """What names a run: its first start's time and commit (run.json), None without one."""
+    if not path.exists():
+        return None
+    info = json.loads(path.read_text())
+    first = (info.get("starts") or [info])[0]
+    return {"started": first.get("started"), "git_commit": first.get("git_commit")}
 
 
 # The learning-curve points' figures: (column, gate.json line)
