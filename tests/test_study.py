@@ -227,7 +227,7 @@ def test_report_without_runs_claims_nothing(tmp_path):
         cells = [c.strip() for c in line.strip("|").split("|")]
         assert cells[2:6] == ["not measured yet"] * 4  # ours: nothing, whatever the paper says
     assert "No run evaluated yet." in text and "No learning curves yet" in text
-    assert "Ray's overhead: not measured yet" in text
+    assert "Ray's overhead: no measurement stored" in text
 
 
 def test_report_of_stored_runs(tmp_path):

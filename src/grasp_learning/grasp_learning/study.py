@@ -1172,7 +1172,7 @@ def _ray_overhead(path: Path) -> list[str]:
     """What the Ray layer costs against the same jobs run plainly (the issue allows 5 %)."""
     if not path.exists():
         return [
-            "Ray's overhead: not measured yet "
+            "Ray's overhead: no measurement stored "
             f"(`python benchmarks/ray_overhead.py --json results/ablation/{RAY_OVERHEAD}`)."
         ]
     b = json.loads(path.read_text())
